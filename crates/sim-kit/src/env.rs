@@ -1,0 +1,47 @@
+//! Names of every environment variable SIM reads. Each is also a CLI flag;
+//! flags override variables, variables override defaults.
+
+/// Log format: `human` (default) or `json`.
+pub const LOG_FORMAT: &str = "SIM_LOG_FORMAT";
+/// `tracing` env-filter directive, e.g. `info,sim_gateway=debug`.
+pub const LOG: &str = "SIM_LOG";
+/// Per-request timeout in seconds (a client's `grpc-timeout` may be shorter).
+pub const REQUEST_TIMEOUT_SECS: &str = "SIM_REQUEST_TIMEOUT_SECS";
+/// Maximum requests in flight per server before callers wait.
+pub const CONCURRENCY_LIMIT: &str = "SIM_CONCURRENCY_LIMIT";
+/// Maximum size of one decoded gRPC message in bytes.
+pub const MAX_MESSAGE_BYTES: &str = "SIM_MAX_MESSAGE_BYTES";
+/// Shared secret the gateway signs principals with and backends verify.
+pub const INTERNAL_SECRET: &str = "SIM_INTERNAL_SECRET";
+/// Seconds to let in-flight calls finish on SIGTERM/SIGINT.
+pub const SHUTDOWN_GRACE_SECS: &str = "SIM_SHUTDOWN_GRACE_SECS";
+
+/// PostgreSQL URL of the map store (and the gateway's token table).
+pub const DATABASE_URL: &str = "SIM_DATABASE_URL";
+/// Maximum pooled database connections.
+pub const DATABASE_MAX_CONNECTIONS: &str = "SIM_DATABASE_MAX_CONNECTIONS";
+/// Object store for large assets: a local directory (`file:///path` or a path).
+pub const OBJECT_STORE: &str = "SIM_OBJECT_STORE";
+
+/// Gateway listen address (default `127.0.0.1:50051`).
+pub const GATEWAY_ADDR: &str = "SIM_GATEWAY_ADDR";
+/// Bootstrap admin token accepted by the gateway in addition to stored tokens.
+pub const BOOTSTRAP_TOKEN: &str = "SIM_BOOTSTRAP_TOKEN";
+/// Backend URLs the gateway routes to.
+pub const MAP_STORE_URL: &str = "SIM_MAP_STORE_URL";
+pub const LOCALIZATION_URL: &str = "SIM_LOCALIZATION_URL";
+pub const SEGMENTATION_URL: &str = "SIM_SEGMENTATION_URL";
+pub const SESSION_URL: &str = "SIM_SESSION_URL";
+
+/// Listen addresses of the backends.
+pub const MAP_STORE_ADDR: &str = "SIM_MAP_STORE_ADDR";
+pub const LOCALIZATION_ADDR: &str = "SIM_LOCALIZATION_ADDR";
+pub const SEGMENTATION_ADDR: &str = "SIM_SEGMENTATION_ADDR";
+pub const SESSION_ADDR: &str = "SIM_SESSION_ADDR";
+
+/// Directory of the shared real data sets (default `../shared/data`).
+pub const DATA_DIR: &str = "SIM_DATA_DIR";
+/// Path of `libonnxruntime.so` (read by `ort` as `ORT_DYLIB_PATH`).
+pub const ORT_DYLIB_PATH: &str = "ORT_DYLIB_PATH";
+/// Largest decoded image a service accepts, in pixels.
+pub const MAX_IMAGE_PIXELS: &str = "SIM_MAX_IMAGE_PIXELS";

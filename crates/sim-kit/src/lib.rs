@@ -1,0 +1,23 @@
+//! The SIM service kit: what every SIM server shares.
+//!
+//! - [`env`]: every `SIM_*` environment variable name, as constants.
+//! - [`config`]: the command-line/env options common to all servers.
+//! - [`telemetry`]: tracing initialisation (human or JSON logs).
+//! - [`server`]: the tower layer stack, health, reflection and graceful shutdown.
+//! - [`principal`]: the caller identity the gateway signs and backends verify.
+//! - [`names`]: AIP-122 resource-name parsing.
+//! - [`convert`]: validated conversion between API messages and nalgebra types.
+
+pub mod config;
+pub mod convert;
+pub mod env;
+pub mod limits;
+pub mod names;
+pub mod principal;
+pub mod server;
+pub mod telemetry;
+
+pub use config::ServerArgs;
+pub use principal::{Principal, Role};
+pub use server::{serve, ServeOptions};
+pub use tokio_util::sync::CancellationToken;

@@ -1,0 +1,260 @@
+//! The verified caller. The gateway authenticates the bearer token, then passes
+//! the principal to backends in `x-sim-principal` (base64 JSON) signed with an
+//! HMAC-SHA256 in `x-sim-principal-sig`. Backends trust the principal only when
+//! the signature verifies with the shared internal secret, and the gateway
+//! strips both headers from incoming calls, so a client cannot forge them.
+//!
+//! **Architecture Invariant:** authorization by *role* happens in the gateway
+//! ([`Role::may_call`]); authorization by *site* happens in the backend that
+//! parses the resource name ([`Principal::require_site`]).
+
+use base64::Engine as _;
+use hmac::{Hmac, Mac};
+use serde::{Deserialize, Serialize};
+use sha2::Sha256;
+use tonic::metadata::MetadataMap;
+use tonic::Status;
+
+/// Metadata key of the encoded principal.
+pub const PRINCIPAL_HEADER: &str = "x-sim-principal";
+/// Metadata key of its signature.
+pub const SIGNATURE_HEADER: &str = "x-sim-principal-sig";
+/// Signed principals older than this are rejected (replay window), seconds.
+const MAX_AGE_SECS: i64 = 300;
+
+/// What a caller may do (mirrors `sim.v1.Role`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Role {
+    Inspector,
+    RemoteExpert,
+    Robot,
+    AssetManager,
+    Admin,
+}
+
+impl Role {
+    /// Parses `inspector`, `remote-expert`, `robot`, `asset-manager`, `admin`.
+    pub fn parse(s: &str) -> Option<Role> {
+        Some(match s {
+            "inspector" => Role::Inspector,
+            "remote-expert" => Role::RemoteExpert,
+            "robot" => Role::Robot,
+            "asset-manager" => Role::AssetManager,
+            "admin" => Role::Admin,
+            _ => return None,
+        })
+    }
+
+    /// The stored spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Inspector => "inspector",
+            Role::RemoteExpert => "remote-expert",
+            Role::Robot => "robot",
+            Role::AssetManager => "asset-manager",
+            Role::Admin => "admin",
+        }
+    }
+
+    /// Whether this role may call `/{service}/{method}`. Reads (Get/List/
+    /// Download, WhoAmI) are open to every role; writes depend on the role.
+    pub fn may_call(self, service: &str, method: &str) -> bool {
+        use sim_proto::service_names as s;
+        let read = method.starts_with("Get")
+            || method.starts_with("List")
+            || method.starts_with("Download")
+            || method == "WhoAmI";
+        match self {
+            Role::Admin => true,
+            _ if service == s::ADMIN => method == "WhoAmI",
+            _ if read => true,
+            // Asset managers look at past inspections; they may watch a live
+            // session as observers but change nothing else.
+            Role::AssetManager => service == s::SESSION,
+            Role::Inspector | Role::RemoteExpert => {
+                service == s::LOCALIZATION
+                    || service == s::SEGMENTATION
+                    || service == s::SESSION
+                    || (service == s::MAP_STORE
+                        && ["Inspection", "Annotation", "Alignment", "Panorama"]
+                            .iter()
+                            .any(|r| method.ends_with(r)))
+            }
+            Role::Robot => {
+                service == s::LOCALIZATION
+                    || service == s::SEGMENTATION
+                    || service == s::SESSION
+                    || (service == s::MAP_STORE && !method.ends_with("Site") && !method.ends_with("Structure"))
+            }
+        }
+    }
+}
+
+/// A verified caller identity.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Principal {
+    /// Token name (`tokens/{id}`) or `bootstrap`.
+    pub subject: String,
+    pub role: Role,
+    /// Site ids this caller may touch; `*` = all.
+    pub sites: Vec<String>,
+    /// Unix seconds when the gateway signed it.
+    #[serde(default)]
+    pub issued_at: i64,
+}
+
+impl Principal {
+    /// Whether the caller may touch `site`.
+    pub fn can_access_site(&self, site: &str) -> bool {
+        self.role == Role::Admin || self.sites.iter().any(|s| s == "*" || s == site)
+    }
+
+    /// `PERMISSION_DENIED` unless the caller may touch `site`.
+    pub fn require_site(&self, site: &str) -> Result<(), Status> {
+        if self.can_access_site(site) {
+            Ok(())
+        } else {
+            Err(Status::permission_denied(format!(
+                "principal {} may not access site {site:?}",
+                self.subject
+            )))
+        }
+    }
+
+    /// `PERMISSION_DENIED` unless the caller may touch every site (admin or `*`).
+    pub fn require_all_sites(&self) -> Result<(), Status> {
+        if self.role == Role::Admin || self.sites.iter().any(|s| s == "*") {
+            Ok(())
+        } else {
+            Err(Status::permission_denied(format!(
+                "principal {} is limited to sites {:?}",
+                self.subject, self.sites
+            )))
+        }
+    }
+
+    /// Writes the signed principal into `metadata` (gateway side).
+    pub fn sign_into(&self, secret: &[u8], metadata: &mut http::HeaderMap) {
+        let mut p = self.clone();
+        p.issued_at = chrono::Utc::now().timestamp();
+        let json = serde_json::to_vec(&p).unwrap_or_default();
+        let value = base64::engine::general_purpose::STANDARD.encode(json);
+        let sig = sign(secret, value.as_bytes());
+        if let (Ok(v), Ok(s)) = (value.parse(), sig.parse()) {
+            metadata.insert(PRINCIPAL_HEADER, v);
+            metadata.insert(SIGNATURE_HEADER, s);
+        }
+    }
+
+    /// Reads and verifies the principal from request metadata (backend side).
+    /// `UNAUTHENTICATED` when missing, unsigned, forged or expired.
+    pub fn from_metadata(metadata: &MetadataMap, secret: &[u8]) -> Result<Principal, Status> {
+        let value = metadata
+            .get(PRINCIPAL_HEADER)
+            .and_then(|v| v.to_str().ok())
+            .ok_or_else(|| Status::unauthenticated("missing caller identity: call through the gateway"))?;
+        let sig = metadata
+            .get(SIGNATURE_HEADER)
+            .and_then(|v| v.to_str().ok())
+            .ok_or_else(|| Status::unauthenticated("unsigned caller identity"))?;
+        if !verify(secret, value.as_bytes(), sig) {
+            return Err(Status::unauthenticated("caller identity signature does not verify"));
+        }
+        let json = base64::engine::general_purpose::STANDARD
+            .decode(value)
+            .map_err(|_| Status::unauthenticated("caller identity is not base64"))?;
+        let p: Principal =
+            serde_json::from_slice(&json).map_err(|_| Status::unauthenticated("caller identity is malformed"))?;
+        let age = chrono::Utc::now().timestamp() - p.issued_at;
+        if !(-MAX_AGE_SECS..=MAX_AGE_SECS).contains(&age) {
+            return Err(Status::unauthenticated("caller identity expired"));
+        }
+        Ok(p)
+    }
+}
+
+/// Verifies signed principals on a backend.
+#[derive(Clone)]
+pub struct Verifier {
+    secret: std::sync::Arc<Vec<u8>>,
+}
+
+impl std::fmt::Debug for Verifier {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Verifier(..)")
+    }
+}
+
+impl Verifier {
+    pub fn new(secret: Vec<u8>) -> Self {
+        Self { secret: std::sync::Arc::new(secret) }
+    }
+
+    /// The verified principal of `req`.
+    pub fn principal<T>(&self, req: &tonic::Request<T>) -> Result<Principal, Status> {
+        Principal::from_metadata(req.metadata(), &self.secret)
+    }
+
+    pub fn secret(&self) -> &[u8] {
+        &self.secret
+    }
+}
+
+fn sign(secret: &[u8], data: &[u8]) -> String {
+    let mut mac = match Hmac::<Sha256>::new_from_slice(secret) {
+        Ok(m) => m,
+        Err(_) => return String::new(),
+    };
+    mac.update(data);
+    hex::encode(mac.finalize().into_bytes())
+}
+
+fn verify(secret: &[u8], data: &[u8], sig_hex: &str) -> bool {
+    let Ok(sig) = hex::decode(sig_hex) else { return false };
+    let Ok(mut mac) = Hmac::<Sha256>::new_from_slice(secret) else { return false };
+    mac.update(data);
+    mac.verify_slice(&sig).is_ok()
+}
+
+/// 32 random bytes, hex-encoded, for a per-process internal secret.
+pub fn random_secret() -> Vec<u8> {
+    let bytes: [u8; 32] = rand::random();
+    hex::encode(bytes).into_bytes()
+}
+
+/// SHA-256 hex of a bearer secret, as stored in the token table.
+pub fn hash_token(secret: &str) -> String {
+    use sha2::Digest;
+    hex::encode(Sha256::digest(secret.as_bytes()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signed_principal_round_trips_and_forgery_fails() {
+        let p = Principal { subject: "tokens/a".into(), role: Role::Inspector, sites: vec!["s1".into()], issued_at: 0 };
+        let mut h = http::HeaderMap::new();
+        p.sign_into(b"secret", &mut h);
+        let md = MetadataMap::from_headers(h.clone());
+        let back = Principal::from_metadata(&md, b"secret").expect("verifies");
+        assert_eq!(back.subject, p.subject);
+        assert!(Principal::from_metadata(&md, b"other").is_err());
+        assert!(back.require_site("s1").is_ok());
+        assert!(back.require_site("s2").is_err());
+    }
+
+    #[test]
+    fn roles_gate_writes() {
+        use sim_proto::service_names as s;
+        assert!(Role::AssetManager.may_call(s::MAP_STORE, "ListAnnotations"));
+        assert!(!Role::AssetManager.may_call(s::MAP_STORE, "CreateAnnotation"));
+        assert!(Role::Inspector.may_call(s::MAP_STORE, "CreateAnnotation"));
+        assert!(!Role::Inspector.may_call(s::MAP_STORE, "CreateSite"));
+        assert!(!Role::Inspector.may_call(s::ADMIN, "CreateToken"));
+        assert!(Role::Admin.may_call(s::ADMIN, "CreateToken"));
+        assert!(Role::Robot.may_call(s::MAP_STORE, "CreateAnchor"));
+    }
+}

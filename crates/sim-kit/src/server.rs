@@ -1,0 +1,201 @@
+//! Every SIM server is built the same way: the API services, gRPC health
+//! (`grpc.health.v1`) and reflection (`grpc.reflection.v1`), behind one commented
+//! tower stack, with graceful shutdown (after Qdrant's `src/tonic/mod.rs`).
+
+use std::convert::Infallible;
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use http::{Request, Response};
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+use tokio_util::sync::CancellationToken;
+use tonic::body::Body;
+use tonic::server::NamedService;
+use tonic::service::RoutesBuilder;
+use tonic_health::ServingStatus;
+use tower::Service;
+
+use crate::limits::ResourceExhaustedLayer;
+
+/// Limits and timings of the server stack.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// Deadline of one request (a shorter client `grpc-timeout` wins).
+    pub request_timeout: Duration,
+    /// Requests in flight across all connections before callers queue.
+    pub concurrency_limit: usize,
+    /// Largest decoded message; larger ones get `RESOURCE_EXHAUSTED`.
+    pub max_message_bytes: usize,
+    /// How long in-flight calls may finish after shutdown is requested.
+    pub shutdown_grace: Duration,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        crate::config::ServerArgs::default().serve_options()
+    }
+}
+
+/// Errors of the server stack itself.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("failed to build reflection service: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+    #[error("transport error: {0}")]
+    Transport(#[from] tonic::transport::Error),
+    #[error("failed to bind {addr}: {source}")]
+    Bind { addr: String, source: std::io::Error },
+}
+
+/// A SIM gRPC server under construction.
+#[derive(Debug)]
+pub struct SimServer {
+    name: &'static str,
+    options: ServeOptions,
+    routes: RoutesBuilder,
+    services: Vec<&'static str>,
+}
+
+impl SimServer {
+    /// A server for the service family `name` (used in spans and logs).
+    pub fn new(name: &'static str, options: ServeOptions) -> Self {
+        Self { name, options, routes: RoutesBuilder::default(), services: Vec::new() }
+    }
+
+    /// The options the server runs with (services read `max_message_bytes`).
+    pub fn options(&self) -> &ServeOptions {
+        &self.options
+    }
+
+    /// Adds one API service; it is reported SERVING by the health service.
+    pub fn add_service<S>(mut self, svc: S) -> Self
+    where
+        S: Service<Request<Body>, Response = Response<Body>, Error = Infallible>
+            + NamedService
+            + Clone
+            + Send
+            + Sync
+            + 'static,
+        S::Future: Send + 'static,
+    {
+        self.services.push(S::NAME);
+        self.routes.add_service(svc);
+        self
+    }
+
+    /// Serves on `listener` until `shutdown` is cancelled, then drains in-flight
+    /// calls for at most the grace period.
+    pub async fn serve(self, listener: TcpListener, shutdown: CancellationToken) -> Result<(), ServeError> {
+        let name = self.name;
+        let addr = listener.local_addr().ok();
+        let (health, health_svc) = tonic_health::server::health_reporter();
+        for svc in &self.services {
+            health.set_service_status(*svc, ServingStatus::Serving).await;
+        }
+        let reflection = tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(sim_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+            .build_v1()?;
+        let mut routes = self.routes;
+        routes.add_service(health_svc).add_service(reflection);
+
+        let opts = &self.options;
+        // The layer stack, outermost first:
+        let stack = tower::ServiceBuilder::new()
+            // 1. one span per RPC, named after the service family, with the method
+            //    path as a field; status and latency are logged on completion.
+            .layer(
+                tower_http::trace::TraceLayer::new_for_grpc().make_span_with(move |req: &Request<Body>| {
+                    tracing::info_span!("sim.server.rpc", svc = name, method = %req.uri().path())
+                }),
+            )
+            // 2. over-limit messages: tonic says OUT_OF_RANGE, the API says
+            //    RESOURCE_EXHAUSTED.
+            .layer(ResourceExhaustedLayer)
+            // 3. a global bound on requests in flight, so overload queues at the
+            //    edge instead of exhausting memory or database connections.
+            .layer(tower::limit::GlobalConcurrencyLimitLayer::new(opts.concurrency_limit))
+            .into_inner();
+
+        let server = tonic::transport::Server::builder()
+            // 4. per-request deadline (tonic also honours a shorter grpc-timeout).
+            .timeout(opts.request_timeout)
+            // 5. HTTP/2 keepalive so dead peers (headsets leaving Wi-Fi) are noticed.
+            .http2_keepalive_interval(Some(Duration::from_secs(20)))
+            .http2_keepalive_timeout(Some(Duration::from_secs(10)))
+            .tcp_nodelay(true)
+            .layer(stack)
+            .add_routes(routes.routes());
+
+        tracing::info!(svc = name, addr = ?addr, services = ?self.services, "server listening");
+        let grace = opts.shutdown_grace;
+        let drain = shutdown.clone();
+        let health_on_stop = health.clone();
+        let services = self.services.clone();
+        let serve = server.serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+            drain.cancelled().await;
+            for svc in &services {
+                health_on_stop.set_service_status(*svc, ServingStatus::NotServing).await;
+            }
+            tracing::info!(svc = name, "shutdown requested, draining");
+        });
+        tokio::pin!(serve);
+        tokio::select! {
+            res = &mut serve => res?,
+            _ = async { shutdown.cancelled().await; tokio::time::sleep(grace).await } => {
+                tracing::warn!(svc = name, grace_secs = grace.as_secs(), "grace period over, closing");
+            }
+        }
+        tracing::info!(svc = name, "server stopped");
+        Ok(())
+    }
+}
+
+/// Binds `addr` (port 0 picks a free port).
+pub async fn bind(addr: &str) -> Result<(TcpListener, SocketAddr), ServeError> {
+    let listener = TcpListener::bind(addr)
+        .await
+        .map_err(|source| ServeError::Bind { addr: addr.to_string(), source })?;
+    let local = listener
+        .local_addr()
+        .map_err(|source| ServeError::Bind { addr: addr.to_string(), source })?;
+    Ok((listener, local))
+}
+
+/// Convenience: serve `server` on `listener` (see [`SimServer::serve`]).
+pub async fn serve(server: SimServer, listener: TcpListener, shutdown: CancellationToken) -> Result<(), ServeError> {
+    server.serve(listener, shutdown).await
+}
+
+/// A token cancelled on SIGINT or SIGTERM.
+pub fn shutdown_on_signal() -> CancellationToken {
+    let token = CancellationToken::new();
+    let t = token.clone();
+    tokio::spawn(async move {
+        let ctrl_c = tokio::signal::ctrl_c();
+        #[cfg(unix)]
+        {
+            let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(err) => {
+                    tracing::error!(error = %err, "cannot install SIGTERM handler");
+                    let _ = ctrl_c.await;
+                    t.cancel();
+                    return;
+                }
+            };
+            tokio::select! {
+                _ = ctrl_c => {},
+                _ = term.recv() => {},
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            let _ = ctrl_c.await;
+        }
+        tracing::info!("signal received");
+        t.cancel();
+    });
+    token
+}

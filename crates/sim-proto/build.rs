@@ -1,0 +1,24 @@
+//! Compiles every `.proto` under `proto/sim/v1/` and writes a descriptor set
+//! for gRPC reflection (after Qdrant's `lib/api/build.rs`).
+
+use std::path::{Path, PathBuf};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../proto");
+    let dir = root.join("sim/v1");
+    let mut protos: Vec<PathBuf> = std::fs::read_dir(&dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "proto"))
+        .collect();
+    protos.sort();
+    // Rebuild when a file changes or a file is added to the directory.
+    println!("cargo:rerun-if-changed={}", dir.display());
+    for p in &protos {
+        println!("cargo:rerun-if-changed={}", p.display());
+    }
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    tonic_prost_build::configure()
+        .file_descriptor_set_path(out.join("sim_v1_descriptor.bin"))
+        .compile_protos(&protos, &[root])?;
+    Ok(())
+}

@@ -1,0 +1,1 @@
+//! Map store on PostgreSQL + PostGIS and the object store for large assets.

@@ -1,0 +1,1 @@
+//! The one gRPC endpoint: auth, routing to backends, health and reflection.

@@ -1,0 +1,1 @@
+//! Localization service: spatial anchors, SSL, MSL, panoramas.

@@ -1,0 +1,1 @@
+//! All five SIM services in one process.
