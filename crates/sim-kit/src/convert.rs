@@ -143,3 +143,43 @@ mod tests {
         assert!((back.translation.vector - iso.translation.vector).norm() < 1e-12);
     }
 }
+
+/// Validates an encoded image: known encoding, non-empty, at most `max_bytes`.
+/// (Decoding and the pixel budget are the decoding service's job.)
+pub fn encoded_image<'a>(
+    field: &str,
+    img: Option<&'a pb::EncodedImage>,
+    max_bytes: usize,
+) -> Result<&'a pb::EncodedImage, ConvertError> {
+    let img = img.ok_or_else(|| ConvertError::Missing { field: field.into() })?;
+    match pb::ImageEncoding::try_from(img.encoding) {
+        Ok(pb::ImageEncoding::Jpeg | pb::ImageEncoding::Png) => {}
+        Ok(pb::ImageEncoding::Unspecified) => {
+            return Err(ConvertError::Invalid { field: format!("{field}.encoding"), message: "required".into() });
+        }
+        Err(_) => {
+            return Err(ConvertError::Invalid {
+                field: format!("{field}.encoding"),
+                message: format!("unknown value {}", img.encoding),
+            });
+        }
+    }
+    if img.data.is_empty() {
+        return Err(ConvertError::Invalid { field: format!("{field}.data"), message: "empty image".into() });
+    }
+    if img.data.len() > max_bytes {
+        return Err(ConvertError::Invalid {
+            field: format!("{field}.data"),
+            message: format!("{} bytes exceeds the limit of {max_bytes}", img.data.len()),
+        });
+    }
+    Ok(img)
+}
+
+/// Validates a proto enum value: known and not UNSPECIFIED (unless allowed).
+pub fn enum_value<E: TryFrom<i32>>(field: &str, v: i32, allow_unspecified: bool) -> Result<E, ConvertError> {
+    if v == 0 && !allow_unspecified {
+        return Err(ConvertError::Invalid { field: field.into(), message: "required".into() });
+    }
+    E::try_from(v).map_err(|_| ConvertError::Invalid { field: field.into(), message: format!("unknown enum value {v}") })
+}

@@ -14,7 +14,9 @@ pub mod env;
 pub mod limits;
 pub mod names;
 pub mod principal;
+pub mod probe;
 pub mod server;
+pub mod service_error;
 pub mod telemetry;
 
 pub use config::ServerArgs;

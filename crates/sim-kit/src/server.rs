@@ -54,13 +54,28 @@ pub struct SimServer {
     name: &'static str,
     options: ServeOptions,
     routes: RoutesBuilder,
+    /// Services reported SERVING while the server runs.
     services: Vec<&'static str>,
+    health: tonic_health::server::HealthReporter,
+    health_svc: HealthSvc,
 }
+
+type HealthSvc = tonic_health::pb::health_server::HealthServer<tonic_health::server::HealthService>;
 
 impl SimServer {
     /// A server for the service family `name` (used in spans and logs).
     pub fn new(name: &'static str, options: ServeOptions) -> Self {
-        Self { name, options, routes: RoutesBuilder::default(), services: Vec::new() }
+        let health = tonic_health::server::HealthReporter::new();
+        let health_svc = tonic_health::pb::health_server::HealthServer::new(
+            tonic_health::server::HealthService::from_health_reporter(health.clone()),
+        );
+        Self { name, options, routes: RoutesBuilder::default(), services: Vec::new(), health, health_svc }
+    }
+
+    /// The health reporter, for servers that report other services' status
+    /// (the gateway reports each backend's).
+    pub fn health_reporter(&self) -> tonic_health::server::HealthReporter {
+        self.health.clone()
     }
 
     /// The options the server runs with (services read `max_message_bytes`).
@@ -84,12 +99,29 @@ impl SimServer {
         self
     }
 
+    /// Adds a service whose health is reported by the caller through
+    /// [`SimServer::health_reporter`] instead of being SERVING by default.
+    pub fn add_unreported_service<S>(mut self, svc: S) -> Self
+    where
+        S: Service<Request<Body>, Response = Response<Body>, Error = Infallible>
+            + NamedService
+            + Clone
+            + Send
+            + Sync
+            + 'static,
+        S::Future: Send + 'static,
+    {
+        self.routes.add_service(svc);
+        self
+    }
+
     /// Serves on `listener` until `shutdown` is cancelled, then drains in-flight
     /// calls for at most the grace period.
     pub async fn serve(self, listener: TcpListener, shutdown: CancellationToken) -> Result<(), ServeError> {
         let name = self.name;
         let addr = listener.local_addr().ok();
-        let (health, health_svc) = tonic_health::server::health_reporter();
+        let (health, health_svc) = (self.health, self.health_svc);
+        health.set_service_status("", ServingStatus::Serving).await;
         for svc in &self.services {
             health.set_service_status(*svc, ServingStatus::Serving).await;
         }

@@ -1,1 +1,97 @@
-//! The one gRPC endpoint: auth, routing to backends, health and reflection.
+//! The SIM gateway: the single gRPC endpoint of the system.
+//!
+//! Every call is authenticated with a bearer token ([`auth`]), checked against
+//! the caller's role, and forwarded unchanged to the backend that serves its
+//! gRPC service ([`proxy`], a transparent HTTP/2 proxy by service path: no
+//! per-RPC copy of the API lives here). The verified principal travels to the
+//! backend signed in metadata. Health and reflection for every service are
+//! answered here; backend health is polled ([`backends`]). The gateway itself
+//! serves `sim.v1.AdminService` (tokens) ([`admin`]).
+//!
+//! **Architecture Invariant:** the gateway never decodes API messages of the
+//! backends; adding an RPC to a backend needs no change here.
+
+pub mod admin;
+pub mod auth;
+pub mod backends;
+pub mod proxy;
+
+use std::sync::Arc;
+
+use clap::Parser;
+use sim_kit::env;
+use sim_kit::server::SimServer;
+use sim_proto::v1::admin_service_server::AdminServiceServer;
+
+/// Gateway configuration: defaults, then `SIM_*` variables, then flags.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "sim-gateway", about = "SIM gateway: the one gRPC endpoint of the system")]
+pub struct Config {
+    #[command(flatten)]
+    pub server: sim_kit::ServerArgs,
+
+    /// Address to listen on.
+    #[arg(long, env = env::GATEWAY_ADDR, default_value = "127.0.0.1:50051")]
+    pub listen: String,
+
+    /// PostgreSQL URL holding the token table.
+    #[arg(long, env = env::DATABASE_URL, default_value = "postgres://sim:sim@127.0.0.1:5432/sim")]
+    pub database_url: String,
+
+    /// Bootstrap admin bearer token (accepted besides stored tokens; empty = none).
+    #[arg(long, env = env::BOOTSTRAP_TOKEN, default_value = "", hide_env_values = true)]
+    pub bootstrap_token: String,
+
+    /// Map store backend URL.
+    #[arg(long, env = env::MAP_STORE_URL, default_value = "http://127.0.0.1:50052")]
+    pub map_store_url: String,
+
+    /// Localization backend URL.
+    #[arg(long, env = env::LOCALIZATION_URL, default_value = "http://127.0.0.1:50053")]
+    pub localization_url: String,
+
+    /// Segmentation backend URL.
+    #[arg(long, env = env::SEGMENTATION_URL, default_value = "http://127.0.0.1:50054")]
+    pub segmentation_url: String,
+
+    /// Session backend URL.
+    #[arg(long, env = env::SESSION_URL, default_value = "http://127.0.0.1:50055")]
+    pub session_url: String,
+}
+
+/// Gateway start-up errors.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("invalid backend url {url:?}: {source}")]
+    BackendUrl { url: String, source: tonic::transport::Error },
+    #[error("token store: {0}")]
+    Store(#[from] sim_store::Error),
+}
+
+/// Builds the gateway server. `secret` signs principals for the backends.
+pub async fn build(config: &Config, store: sim_store::Store, secret: Vec<u8>) -> Result<SimServer, Error> {
+    let auth = Arc::new(auth::Authenticator::new(store, &config.bootstrap_token, secret));
+    let b = backends::Backends::connect(config)?;
+    let server = SimServer::new("gateway", config.server.serve_options());
+    let admin = AdminServiceServer::new(admin::Admin::new(auth.clone()))
+        .max_decoding_message_size(config.server.max_message_bytes);
+    let server = server
+        .add_service(admin)
+        .add_unreported_service(proxy::Proxy::<proxy::MapStore>::new(b.map_store.clone(), auth.clone()))
+        .add_unreported_service(proxy::Proxy::<proxy::Localization>::new(b.localization.clone(), auth.clone()))
+        .add_unreported_service(proxy::Proxy::<proxy::Segmentation>::new(b.segmentation.clone(), auth.clone()))
+        .add_unreported_service(proxy::Proxy::<proxy::Session>::new(b.session.clone(), auth));
+    b.spawn_health_watch(server.health_reporter());
+    Ok(server)
+}
+
+/// Runs the gateway until SIGINT/SIGTERM.
+pub async fn run(config: Config) -> anyhow::Result<()> {
+    sim_kit::telemetry::init(config.server.log_format(), &config.server.log_filter);
+    let store = sim_store::Store::connect(&config.database_url, 4).await?;
+    let secret = config.server.internal_secret_bytes();
+    let server = build(&config, store, secret).await?;
+    let (listener, _) = sim_kit::server::bind(&config.listen).await?;
+    server.serve(listener, sim_kit::server::shutdown_on_signal()).await?;
+    Ok(())
+}

@@ -1,1 +1,160 @@
-//! All five SIM services in one process.
+//! The whole SIM backend in one process: the four backends on loopback ports
+//! and the gateway in front of them — the same `build` functions the five
+//! container binaries call, so the code path is identical. A random internal
+//! secret is shared in-process; PostgreSQL is the one external server needed.
+
+use std::net::SocketAddr;
+
+use clap::Parser;
+use sim_kit::env;
+use sim_kit::principal::Verifier;
+use sim_kit::server::{bind, SimServer};
+use sim_kit::CancellationToken;
+use tokio::task::JoinHandle;
+
+/// Configuration of the all-in-one stack.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "sim", about = "SIM: all five services in one process")]
+pub struct Config {
+    #[command(flatten)]
+    pub server: sim_kit::ServerArgs,
+
+    /// Gateway address (the one endpoint clients call).
+    #[arg(long, env = env::GATEWAY_ADDR, default_value = "127.0.0.1:50051")]
+    pub listen: String,
+
+    /// Host the backends bind to; each takes a free port.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub backend_host: String,
+
+    /// PostgreSQL URL of the map store and token table.
+    #[arg(long, env = env::DATABASE_URL, default_value = "postgres://sim:sim@127.0.0.1:5432/sim")]
+    pub database_url: String,
+
+    /// Maximum pooled database connections.
+    #[arg(long, env = env::DATABASE_MAX_CONNECTIONS, default_value_t = 16)]
+    pub database_max_connections: u32,
+
+    /// Object store directory for large assets.
+    #[arg(long, env = env::OBJECT_STORE, default_value = "./target/sim-objects")]
+    pub object_store: String,
+
+    /// Bootstrap admin bearer token (empty = none).
+    #[arg(long, env = env::BOOTSTRAP_TOKEN, default_value = "", hide_env_values = true)]
+    pub bootstrap_token: String,
+}
+
+/// Start-up errors of the stack.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("server: {0}")]
+    Serve(#[from] sim_kit::server::ServeError),
+    #[error("store: {0}")]
+    Store(#[from] sim_store::Error),
+    #[error("gateway: {0}")]
+    Gateway(#[from] sim_gateway::Error),
+    #[error("map store: {0}")]
+    MapStore(#[from] sim_map_store::Error),
+    #[error("session: {0}")]
+    Session(#[from] sim_session::Error),
+}
+
+/// A running stack.
+#[derive(Debug)]
+pub struct Stack {
+    pub gateway_addr: SocketAddr,
+    pub map_store_addr: SocketAddr,
+    pub localization_addr: SocketAddr,
+    pub segmentation_addr: SocketAddr,
+    pub session_addr: SocketAddr,
+    /// Secret the gateway signs principals with (tests use it to call backends directly).
+    pub internal_secret: Vec<u8>,
+    shutdown: CancellationToken,
+    tasks: Vec<JoinHandle<()>>,
+}
+
+fn spawn(name: &'static str, server: SimServer, listener: tokio::net::TcpListener, token: CancellationToken) -> JoinHandle<()> {
+    tokio::spawn(async move {
+        if let Err(err) = server.serve(listener, token).await {
+            tracing::error!(svc = name, error = %err, "server failed");
+        }
+    })
+}
+
+impl Stack {
+    /// Connects to the database, migrates it, and starts all five servers.
+    pub async fn start(config: &Config) -> Result<Stack, Error> {
+        let secret = if config.server.internal_secret.is_empty() {
+            sim_kit::principal::random_secret()
+        } else {
+            config.server.internal_secret.as_bytes().to_vec()
+        };
+        let verifier = Verifier::new(secret.clone());
+        let store = sim_store::Store::connect(&config.database_url, config.database_max_connections).await?;
+        store.migrate().await?;
+        let shutdown = CancellationToken::new();
+        let host = &config.backend_host;
+        let (ms_l, ms_a) = bind(&format!("{host}:0")).await?;
+        let (lo_l, lo_a) = bind(&format!("{host}:0")).await?;
+        let (se_l, se_a) = bind(&format!("{host}:0")).await?;
+        let (ss_l, ss_a) = bind(&format!("{host}:0")).await?;
+        let url = |a: SocketAddr| format!("http://{a}");
+
+        let mut ms_cfg = sim_map_store::Config::parse_from(["sim-map-store"]);
+        ms_cfg.server = config.server.clone();
+        ms_cfg.object_store = config.object_store.clone();
+        let ms = sim_map_store::build_with_store(&ms_cfg, store.clone(), verifier.clone())?;
+
+        let mut lo_cfg = sim_localization::Config::parse_from(["sim-localization"]);
+        lo_cfg.server = config.server.clone();
+        lo_cfg.map_store_url = url(ms_a);
+        let lo = sim_localization::build(&lo_cfg, verifier.clone());
+
+        let mut se_cfg = sim_segmentation::Config::parse_from(["sim-segmentation"]);
+        se_cfg.server = config.server.clone();
+        se_cfg.map_store_url = url(ms_a);
+        let se = sim_segmentation::build(&se_cfg, verifier.clone());
+
+        let mut ss_cfg = sim_session::Config::parse_from(["sim-session"]);
+        ss_cfg.server = config.server.clone();
+        ss_cfg.map_store_url = url(ms_a);
+        let ss = sim_session::build(&ss_cfg, verifier.clone()).await?;
+
+        let mut gw_cfg = sim_gateway::Config::parse_from(["sim-gateway"]);
+        gw_cfg.server = config.server.clone();
+        gw_cfg.bootstrap_token = config.bootstrap_token.clone();
+        gw_cfg.map_store_url = url(ms_a);
+        gw_cfg.localization_url = url(lo_a);
+        gw_cfg.segmentation_url = url(se_a);
+        gw_cfg.session_url = url(ss_a);
+        let gw = sim_gateway::build(&gw_cfg, store, secret.clone()).await?;
+        let (gw_l, gw_a) = bind(&config.listen).await?;
+
+        let tasks = vec![
+            spawn("map-store", ms, ms_l, shutdown.clone()),
+            spawn("localization", lo, lo_l, shutdown.clone()),
+            spawn("segmentation", se, se_l, shutdown.clone()),
+            spawn("session", ss, ss_l, shutdown.clone()),
+            spawn("gateway", gw, gw_l, shutdown.clone()),
+        ];
+        tracing::info!(gateway = %gw_a, map_store = %ms_a, localization = %lo_a, segmentation = %se_a, session = %ss_a, "sim stack started");
+        Ok(Stack {
+            gateway_addr: gw_a,
+            map_store_addr: ms_a,
+            localization_addr: lo_a,
+            segmentation_addr: se_a,
+            session_addr: ss_a,
+            internal_secret: secret,
+            shutdown,
+            tasks,
+        })
+    }
+
+    /// Requests graceful shutdown of every server and waits for them.
+    pub async fn stop(self) {
+        self.shutdown.cancel();
+        for t in self.tasks {
+            let _ = t.await;
+        }
+    }
+}

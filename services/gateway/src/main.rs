@@ -1,0 +1,12 @@
+//! `sim-gateway`. `sim-gateway probe` checks a running server's health (containers).
+
+use clap::Parser;
+
+#[tokio::main]
+async fn main() -> anyhow::Result<std::process::ExitCode> {
+    if let Some(code) = sim_kit::probe::maybe_probe(sim_kit::env::GATEWAY_ADDR, "127.0.0.1:50051").await {
+        return Ok(code);
+    }
+    sim_gateway::run(sim_gateway::Config::parse()).await?;
+    Ok(std::process::ExitCode::SUCCESS)
+}

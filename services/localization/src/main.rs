@@ -1,0 +1,12 @@
+//! `sim-localization`. `sim-localization probe` checks a running server's health (containers).
+
+use clap::Parser;
+
+#[tokio::main]
+async fn main() -> anyhow::Result<std::process::ExitCode> {
+    if let Some(code) = sim_kit::probe::maybe_probe(sim_kit::env::LOCALIZATION_ADDR, "127.0.0.1:50053").await {
+        return Ok(code);
+    }
+    sim_localization::run(sim_localization::Config::parse()).await?;
+    Ok(std::process::ExitCode::SUCCESS)
+}

@@ -1,0 +1,12 @@
+//! `sim-segmentation`. `sim-segmentation probe` checks a running server's health (containers).
+
+use clap::Parser;
+
+#[tokio::main]
+async fn main() -> anyhow::Result<std::process::ExitCode> {
+    if let Some(code) = sim_kit::probe::maybe_probe(sim_kit::env::SEGMENTATION_ADDR, "127.0.0.1:50054").await {
+        return Ok(code);
+    }
+    sim_segmentation::run(sim_segmentation::Config::parse()).await?;
+    Ok(std::process::ExitCode::SUCCESS)
+}
