@@ -98,17 +98,18 @@ fn localize(image: Vec<u8>, w: f64, map: &str) -> pb::LocalizeRequest {
     }
 }
 
+fn check<T: std::fmt::Debug>(r: Result<tonic::Response<T>, tonic::Status>, code: Code, needle: &str) {
+    let err = r.unwrap_err();
+    assert_eq!(err.code(), code, "{err:?}");
+    assert!(err.message().contains(needle), "message {:?} should mention {needle:?}", err.message());
+}
+
 #[tokio::test]
 async fn bad_input_gets_clear_statuses() {
     let sb = Sandbox::start_with(&["--max-message-bytes", "1048576"]).await;
     site(&sb, "s1").await;
     let mut ms = sb.map_store();
     let mut loc = LocalizationServiceClient::new(sb.channel.clone());
-    let check = |r: Result<tonic::Response<impl std::fmt::Debug>, tonic::Status>, code: Code, needle: &str| {
-        let err = r.unwrap_err();
-        assert_eq!(err.code(), code, "{err:?}");
-        assert!(err.message().contains(needle), "message {:?} should mention {needle:?}", err.message());
-    };
     // Malformed resource names.
     check(ms.get_site(authed(BOOTSTRAP, pb::GetSiteRequest { name: "site/s1".into() })).await, Code::InvalidArgument, "name");
     check(ms.get_site(authed(BOOTSTRAP, pb::GetSiteRequest { name: "sites/S_1".into() })).await, Code::InvalidArgument, "S_1");

@@ -255,6 +255,6 @@ mod tests {
         assert!(!Role::Inspector.may_call(s::MAP_STORE, "CreateSite"));
         assert!(!Role::Inspector.may_call(s::ADMIN, "CreateToken"));
         assert!(Role::Admin.may_call(s::ADMIN, "CreateToken"));
-        assert!(Role::Robot.may_call(s::MAP_STORE, "CreateAnchor"));
+        assert!(Role::Robot.may_call(s::MAP_STORE, "CreateAnchorRecord"));
     }
 }

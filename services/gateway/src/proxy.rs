@@ -32,7 +32,7 @@ pub trait Backend: Send + Sync + 'static {
 
 macro_rules! backend {
     ($ty:ident, $name:expr) => {
-        #[doc = concat!("Routes `", $name, "`.")]
+        /// A backend service family routed by the gateway.
         #[derive(Debug)]
         pub struct $ty;
         impl Backend for $ty {

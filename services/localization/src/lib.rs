@@ -2,13 +2,42 @@
 //! localization (SSL), multi-shot localization of rigs and panoramas (MSL), and
 //! recomputation of alignments after a loop closure.
 //!
-//! Requests are fully validated here ([`validate`]); the vision pipeline that
-//! answers them is not built yet, so valid requests get `UNIMPLEMENTED` naming
-//! the missing capability — never a made-up pose.
+//! Requests are validated first ([`validate`]), images decoded under the pixel
+//! budget and checked against their intrinsics before the map store is asked
+//! for anything. The pipeline ([`engine`], [`solve`]) is the `tum_eval`
+//! protocol of `sim-features`: ORB / RootSIFT / XFeat features, a
+//! vocabulary-free hashed bag-of-words global descriptor for retrieval (stored
+//! with each anchor, so ranking never sees ground truth), joint matching of the
+//! top anchors (default 3), P3P / gP3P LO-RANSAC + LM refinement (`sim-pose`).
+//!
+//! Behaviour worth knowing:
+//! * `FEATURE_TYPE_UNSPECIFIED` means ORB; anchors record the resolved type and
+//!   only anchors of the query's feature type are candidates.
+//! * A localization that cannot be trusted is a `NOT_LOCALIZED` response with a
+//!   [`pb::LocalizationFailure`](sim_proto::v1::LocalizationFailure) and a message, not an error.
+//!   LOCALIZED needs >= 30 matches, >= 20 inliers, inlier ratio >= 0.1, inlier
+//!   RMS <= 1.5 px (2 px RANSAC threshold) and non-degenerate geometry.
+//! * An `Alignment` is stored whenever `device_id` is non-empty and the query
+//!   was localized (proto3 cannot tell an unset `store_alignment` from `false`,
+//!   so the device id is the trigger; `store_alignment` is not consulted).
+//! * Loop closure ([`update`]) stores recomputed alignments as new alignments
+//!   with derived ids (`{id}-lc{n}`), since the map store has no UpdateAlignment.
+//!   The session service is not notified from here: the recomputed alignments
+//!   are returned to the caller, who publishes them to live sessions.
 
+pub mod anchor;
+pub mod engine;
 pub mod error;
+pub mod extract;
+pub mod panorama;
+pub mod respond;
 pub mod service;
+pub mod solve;
+pub mod store;
+pub mod update;
 pub mod validate;
+
+use std::sync::Arc;
 
 use clap::Parser;
 use sim_kit::env;
@@ -36,6 +65,10 @@ pub struct Config {
     /// Largest decoded image, pixels (larger ones get RESOURCE_EXHAUSTED).
     #[arg(long, env = env::MAX_IMAGE_PIXELS, default_value_t = 40_000_000)]
     pub max_image_pixels: u64,
+
+    /// Directory of the learned models (`xfeat/xfeat.onnx`).
+    #[arg(long, env = "SIM_MODELS_DIR", default_value = "../shared/models")]
+    pub models_dir: String,
 }
 
 impl Default for Config {
@@ -46,9 +79,22 @@ impl Default for Config {
 
 /// Builds the localization server.
 pub fn build(config: &Config, verifier: Verifier) -> SimServer {
-    let svc = service::Localization::new(verifier, config.server.max_message_bytes);
+    let engine = engine::Engine::new(extract::Extractors::new(extract::ModelPaths::new(models_dir(config))), config.max_image_pixels);
+    let store = store::MapStore::new(&config.map_store_url);
+    let svc = service::Localization::new(verifier, config.server.max_message_bytes, Arc::new(engine), Arc::new(store));
     SimServer::new("localization", config.server.serve_options())
         .add_service(LocalizationServiceServer::new(svc).max_decoding_message_size(config.server.max_message_bytes))
+}
+
+/// The models directory: as configured when it exists, else the workspace's
+/// `../shared/models` (so tests and benches run from any directory).
+fn models_dir(config: &Config) -> std::path::PathBuf {
+    let p = std::path::PathBuf::from(&config.models_dir);
+    if p.is_dir() {
+        return p;
+    }
+    let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/models");
+    if ws.is_dir() { ws } else { p }
 }
 
 /// Runs the service until SIGINT/SIGTERM.

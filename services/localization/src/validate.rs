@@ -97,6 +97,26 @@ pub fn depth(field: &str, d: &pb::DepthImage) -> Result<(), Error> {
     Ok(())
 }
 
+pub fn batch_create_anchors(r: &pb::BatchCreateAnchorsRequest, max_bytes: usize) -> Result<String, Error> {
+    let (site, _) = map_name("parent", &r.parent)?;
+    feature_type("feature_type", r.feature_type)?;
+    if r.frames.is_empty() {
+        return Err(InvalidRequest::Other("frames: at least one frame is required".into()).into());
+    }
+    for (name, v) in [("min_translation_m", r.min_translation_m), ("min_rotation_deg", r.min_rotation_deg)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(InvalidRequest::Other(format!("{name}: must be a non-negative number")).into());
+        }
+    }
+    for (i, f) in r.frames.iter().enumerate() {
+        let field = format!("frames[{i}]");
+        view(&field, f.image.as_ref(), f.camera.as_ref(), Some(("reference_pose", f.reference_pose.as_ref())), max_bytes)?;
+        let d = f.depth.as_ref().ok_or(ConvertError::Missing { field: format!("{field}.depth") })?;
+        depth(&format!("{field}.depth"), d)?;
+    }
+    Ok(site)
+}
+
 pub fn localize(r: &pb::LocalizeRequest, max_bytes: usize) -> Result<String, Error> {
     let (site, _) = map_name("map", &r.map)?;
     feature_type("feature_type", r.feature_type)?;

@@ -1,11 +1,16 @@
 //! The segmentation and measurement service (thesis Ch. 3, §4.4): seeded
 //! interactive segmentation and ray-cast measurement of defect boundaries.
 //!
-//! Requests are fully validated here ([`validate`]); the algorithms are a later
-//! step, so valid requests get `UNIMPLEMENTED` naming the missing capability.
+//! Requests are fully validated here ([`validate`]). `Measure` ray casts the
+//! boundary onto the request's mesh ([`measure`], Algorithm 1, Eq. 3.1-3.5) and
+//! optionally stores the result as an annotation ([`store`]); `Segment` still
+//! answers `UNIMPLEMENTED`.
 
 pub mod error;
+pub mod measure;
+pub mod proto_conv;
 pub mod service;
+pub mod store;
 pub mod validate;
 
 use clap::Parser;
@@ -44,7 +49,7 @@ impl Default for Config {
 
 /// Builds the segmentation server.
 pub fn build(config: &Config, verifier: Verifier) -> SimServer {
-    let svc = service::Segmentation::new(verifier, config.server.max_message_bytes);
+    let svc = service::Segmentation::new(verifier, config);
     SimServer::new("segmentation", config.server.serve_options())
         .add_service(SegmentationServiceServer::new(svc).max_decoding_message_size(config.server.max_message_bytes))
 }

@@ -53,8 +53,6 @@ pub enum Error {
     Store(#[from] sim_store::Error),
     #[error("gateway: {0}")]
     Gateway(#[from] sim_gateway::Error),
-    #[error("map store: {0}")]
-    MapStore(#[from] sim_map_store::Error),
     #[error("session: {0}")]
     Session(#[from] sim_session::Error),
 }
@@ -90,7 +88,10 @@ impl Stack {
             config.server.internal_secret.as_bytes().to_vec()
         };
         let verifier = Verifier::new(secret.clone());
-        let store = sim_store::Store::connect(&config.database_url, config.database_max_connections).await?;
+        let objects = sim_store::LocalObjects::open(&config.object_store).await?;
+        let store =
+            sim_store::Store::connect_with(&config.database_url, config.database_max_connections, std::sync::Arc::new(objects))
+                .await?;
         store.migrate().await?;
         let shutdown = CancellationToken::new();
         let host = &config.backend_host;
@@ -100,10 +101,7 @@ impl Stack {
         let (ss_l, ss_a) = bind(&format!("{host}:0")).await?;
         let url = |a: SocketAddr| format!("http://{a}");
 
-        let mut ms_cfg = sim_map_store::Config::parse_from(["sim-map-store"]);
-        ms_cfg.server = config.server.clone();
-        ms_cfg.object_store = config.object_store.clone();
-        let ms = sim_map_store::build_with_store(&ms_cfg, store.clone(), verifier.clone())?;
+        let ms = sim_map_store::build_with_store(store.clone(), verifier.clone(), config.server.serve_options());
 
         let mut lo_cfg = sim_localization::Config::parse_from(["sim-localization"]);
         lo_cfg.server = config.server.clone();

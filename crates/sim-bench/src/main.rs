@@ -1,0 +1,40 @@
+//! `sim-bench`: benchmark commands. Each prints progress and, as its last
+//! line, one JSON object with its figures (copied into BENCHMARKS.md).
+//!
+//! ```text
+//! sim-bench localization --dataset DIR [--features orb|sift|xfeat]
+//! sim-bench segmentation --dataset DIR [--backend NAME]
+//! sim-bench session --participants N --sessions S --hz H --seconds T
+//! ```
+
+mod localization;
+mod segmentation;
+mod session;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "sim-bench", about = "SIM benchmark commands (run with --release)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Anchors from even frames, localize odd frames through the service.
+    Localization(localization::Args),
+    /// The standard click protocol through the Segment RPC.
+    Segmentation(segmentation::Args),
+    /// Pose and annotation fan-out through real Join streams.
+    Session(session::Args),
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Localization(a) => localization::run(a).await,
+        Command::Segmentation(a) => segmentation::run(a).await,
+        Command::Session(a) => session::run(a).await,
+    }
+}

@@ -1,0 +1,122 @@
+// Shared TUM fr2_desk loader for tests and the `tum_eval` example (included, not a module tree).
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use opencv::core::Mat;
+use std::path::PathBuf;
+
+/// Data root: `SIM_DATA_DIR`, else `<workspace>/../shared/data`.
+pub fn data_dir() -> PathBuf {
+    std::env::var_os("SIM_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")))
+}
+
+/// `true` when missing data must fail (CI).
+pub fn require_data() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true")
+}
+
+/// The XFeat model, if present.
+pub fn xfeat_model() -> Option<PathBuf> {
+    let p = data_dir().join("../models/xfeat/xfeat.onnx");
+    p.is_file().then_some(p)
+}
+
+/// ONNX Runtime library: `ORT_DYLIB_PATH`, else the project-local copy.
+pub fn ort_dylib() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
+        return Some(PathBuf::from(p));
+    }
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1"));
+    p.is_file().then_some(p)
+}
+
+/// Pinhole intrinsics with OpenCV radial-tangential distortion.
+#[derive(Debug, Clone, Copy)]
+pub struct Intrinsics {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    /// k1 k2 p1 p2 k3
+    pub dist: [f64; 5],
+}
+
+impl Intrinsics {
+    /// Pixel to undistorted normalised coordinates (OpenCV's fixed-point iteration).
+    pub fn undistort(&self, u: f64, v: f64) -> (f64, f64) {
+        let [k1, k2, p1, p2, k3] = self.dist;
+        let (x0, y0) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+        let (mut x, mut y) = (x0, y0);
+        for _ in 0..20 {
+            let r2 = x * x + y * y;
+            let icd = 1.0 / (1.0 + ((k3 * r2 + k2) * r2 + k1) * r2);
+            let dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+            let dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+            x = (x0 - dx) * icd;
+            y = (y0 - dy) * icd;
+        }
+        (x, y)
+    }
+}
+
+/// The 20 frames, sorted by name, with camera-to-world poses.
+pub struct Dataset {
+    pub cam: Intrinsics,
+    pub names: Vec<String>,
+    pub grey: Vec<Mat>,
+    pub poses: Vec<Isometry3<f64>>,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Dataset {
+    pub fn len(&self) -> usize {
+        self.grey.len()
+    }
+
+    /// `Ok(None)` when the data directory is missing.
+    pub fn load() -> Result<Option<Dataset>, Box<dyn std::error::Error>> {
+        let dir = data_dir().join("tum_fr2_desk");
+        if !dir.join("groundtruth.txt").is_file() {
+            return Ok(None);
+        }
+        let mut kv = std::collections::HashMap::new();
+        for line in std::fs::read_to_string(dir.join("camera.txt"))?.lines() {
+            let t: Vec<&str> = line.split_whitespace().collect();
+            if t.len() >= 2 && !t[0].starts_with('#') {
+                let vals: Vec<f64> = t[1..].iter().filter_map(|s| s.parse().ok()).collect();
+                kv.insert(t[0].to_string(), vals);
+            }
+        }
+        let get = |k: &str| kv.get(k).and_then(|v| v.first().copied()).ok_or(format!("camera.txt: no {k}"));
+        let mut dist = [0.0; 5];
+        if let Some(d) = kv.get("dist") {
+            dist.iter_mut().zip(d).for_each(|(o, v)| *o = *v);
+        }
+        let cam = Intrinsics { fx: get("fx")?, fy: get("fy")?, cx: get("cx")?, cy: get("cy")?, dist };
+        let mut rows: Vec<(String, Isometry3<f64>)> = Vec::new();
+        for line in std::fs::read_to_string(dir.join("groundtruth.txt"))?.lines() {
+            let t: Vec<&str> = line.split_whitespace().collect();
+            if t.len() != 8 || t[0].starts_with('#') {
+                continue;
+            }
+            let v: Vec<f64> = t[1..].iter().map(|s| s.parse()).collect::<Result<_, _>>()?;
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
+            rows.push((t[0].to_string(), Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)));
+        }
+        rows.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut ds = Dataset { cam, names: vec![], grey: vec![], poses: vec![], width: 0, height: 0 };
+        for (name, pose) in rows {
+            let bytes = std::fs::read(dir.join("rgb").join(format!("{name}.png")))?;
+            let img = sim_features::decode(&bytes, sim_features::ColorMode::Grey, sim_features::DEFAULT_MAX_PIXELS)?;
+            use opencv::prelude::MatTraitConst;
+            ds.width = img.cols() as u32;
+            ds.height = img.rows() as u32;
+            ds.names.push(name);
+            ds.grey.push(img);
+            ds.poses.push(pose);
+        }
+        Ok(Some(ds))
+    }
+}

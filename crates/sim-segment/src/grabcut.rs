@@ -1,0 +1,238 @@
+//! Seeded GrabCut (Rother, Kolmogorov & Blake, "GrabCut: Interactive Foreground Extraction
+//! using Iterated Graph Cuts", SIGGRAPH 2004) driven by clicks instead of a rectangle.
+//!
+//! Seeds become small definite FG/BG disks, the previous mask becomes probable FG/BG, and on
+//! the first round the probable-FG region is either a box grown around the positive seeds
+//! (`Init::Box`, the plain baseline) or a geodesic labelling (`Init::Geodesic`, the hybrid
+//! geodesic-init + GrabCut-refinement of Bai & Sapiro 2007 / Criminisi 2008). The graph cut
+//! runs on a crop of a reduced-resolution copy; the result is upsampled bilinearly.
+
+use opencv::core::{self, Mat, Rect, Scalar};
+use opencv::imgproc;
+use opencv::prelude::*;
+
+use crate::error::SegmentError;
+use crate::geodesic::{GeoGraph, GeodesicConfig, geodesic_labels};
+use crate::types::{SegmentInput, SegmentOutput};
+use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
+use crate::work::{Cache, WorkImage, fill_small_holes, keep_components, paint_disk};
+use crate::Segmenter;
+
+const BGD: u8 = imgproc::GC_BGD as u8;
+const FGD: u8 = imgproc::GC_FGD as u8;
+const PR_BGD: u8 = imgproc::GC_PR_BGD as u8;
+const PR_FGD: u8 = imgproc::GC_PR_FGD as u8;
+
+/// How the probable-foreground region is initialised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Init {
+    /// Previous mask, else a box around the positive seeds grown by `box_margin`.
+    Box,
+    /// Geodesic labelling from seeds + previous mask (hybrid backend).
+    Geodesic,
+}
+
+/// Parameters of [`GrabCutSegmenter`].
+#[derive(Clone, Debug)]
+pub struct GrabCutConfig {
+    /// Longest side of the working image.
+    pub work_side: u32,
+    /// GrabCut iterations.
+    pub iterations: i32,
+    /// Seed disk radius in working pixels.
+    pub seed_radius: f32,
+    /// Initialisation strategy.
+    pub init: Init,
+    /// First-round box half-size as a fraction of the longest image side (Init::Box).
+    pub box_margin: f32,
+    /// Crop margin around the probable-foreground bounding box, fraction of its size.
+    pub crop_margin: f32,
+    /// Geodesic parameters (Init::Geodesic).
+    pub geo: GeodesicConfig,
+}
+
+impl Default for GrabCutConfig {
+    fn default() -> Self {
+        Self {
+            work_side: 256,
+            iterations: 1,
+            seed_radius: 3.0,
+            init: Init::Geodesic,
+            box_margin: 0.25,
+            crop_margin: 0.15,
+            geo: GeodesicConfig { work_side: 256, ..GeodesicConfig::default() },
+        }
+    }
+}
+
+/// Click-seeded GrabCut backend.
+#[derive(Debug)]
+pub struct GrabCutSegmenter {
+    /// Parameters.
+    pub cfg: GrabCutConfig,
+    name: String,
+    cache: Cache<(WorkImage, GeoGraph)>,
+}
+
+impl GrabCutSegmenter {
+    /// With explicit parameters and a report name.
+    pub fn new(name: &str, cfg: GrabCutConfig) -> Self {
+        Self { cfg, name: name.to_string(), cache: Cache::new(4) }
+    }
+    /// Plain seeded GrabCut (box init), the baseline.
+    pub fn plain() -> Self {
+        Self::new("grabcut", GrabCutConfig { init: Init::Box, ..GrabCutConfig::default() })
+    }
+    /// Geodesic initialisation + GrabCut refinement (the default: fast setting, 256 px, 1 iteration).
+    pub fn hybrid() -> Self {
+        Self::new("geo-grabcut", GrabCutConfig::default())
+    }
+    /// Geodesic init + GrabCut at 320 px with 3 iterations and a wider crop: more accurate, ~4x slower.
+    pub fn hybrid_accurate() -> Self {
+        let cfg = GrabCutConfig {
+            work_side: 320,
+            iterations: 3,
+            crop_margin: 0.3,
+            geo: GeodesicConfig { work_side: 320, ..GeodesicConfig::default() },
+            ..GrabCutConfig::default()
+        };
+        Self::new("geo-grabcut-accurate", cfg)
+    }
+}
+
+/// Build the GrabCut label map at working resolution.
+fn init_labels(input: &SegmentInput<'_>, wi: &WorkImage, g: &GeoGraph, cfg: &GrabCutConfig) -> Result<Vec<u8>, SegmentError> {
+    let (w, h) = (wi.w, wi.h);
+    let n = (w * h) as usize;
+    let mut lab = match (cfg.init, input.prev_mask) {
+        (Init::Geodesic, _) => {
+            let gl = geodesic_labels(input, wi, g, &cfg.geo)?;
+            gl.fg.iter().map(|&f| if f != 0 { PR_FGD } else { PR_BGD }).collect::<Vec<u8>>()
+        }
+        (Init::Box, Some(m)) => wi.down_mask(m)?.iter().map(|&v| if v >= 128 { PR_FGD } else { PR_BGD }).collect(),
+        (Init::Box, None) => {
+            let mut l = vec![BGD; n];
+            let r = (cfg.box_margin * w.max(h) as f32) as i64;
+            let pos: Vec<(u32, u32)> = input.seeds.iter().filter(|s| s.is_positive()).map(|s| wi.seed_xy(s)).collect();
+            let x0 = pos.iter().map(|p| p.0 as i64).min().unwrap_or(0) - r;
+            let x1 = pos.iter().map(|p| p.0 as i64).max().unwrap_or(0) + r;
+            let y0 = pos.iter().map(|p| p.1 as i64).min().unwrap_or(0) - r;
+            let y1 = pos.iter().map(|p| p.1 as i64).max().unwrap_or(0) + r;
+            for y in y0.max(0)..=y1.min(h as i64 - 1) {
+                for x in x0.max(0)..=x1.min(w as i64 - 1) {
+                    l[(y * w as i64 + x) as usize] = PR_FGD;
+                }
+            }
+            l
+        }
+    };
+    if let (Init::Box, Some(_)) = (cfg.init, input.prev_mask) {
+        // keep as is
+    }
+    for s in input.seeds {
+        let (x, y) = wi.seed_xy(s);
+        paint_disk(&mut lab, w, h, x, y, cfg.seed_radius, if s.is_positive() { FGD } else { BGD });
+    }
+    if let Some(r) = input.roi {
+        for y in 0..h {
+            for x in 0..w {
+                let fx = ((x as f64 + 0.5) / wi.scale) as u32;
+                let fy = ((y as f64 + 0.5) / wi.scale) as u32;
+                if !r.contains(fx, fy) {
+                    lab[(y * w + x) as usize] = BGD;
+                }
+            }
+        }
+    }
+    Ok(lab)
+}
+
+/// Bounding box of foreground-ish labels, grown by `margin` of its size (min 8 px), clipped.
+fn crop_rect(lab: &[u8], w: u32, h: u32, margin: f32) -> Option<Rect> {
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let v = lab[(y * w + x) as usize];
+            if v == FGD || v == PR_FGD {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(y);
+                y1 = y1.max(y);
+            }
+        }
+    }
+    if x0 > x1 {
+        return None;
+    }
+    let mx = ((x1 - x0) as f32 * margin) as u32 + 8;
+    let my = ((y1 - y0) as f32 * margin) as u32 + 8;
+    let (x0, y0) = (x0.saturating_sub(mx), y0.saturating_sub(my));
+    let (x1, y1) = ((x1 + mx).min(w - 1), (y1 + my).min(h - 1));
+    Some(Rect::new(x0 as i32, y0 as i32, (x1 - x0 + 1) as i32, (y1 - y0 + 1) as i32))
+}
+
+impl Segmenter for GrabCutSegmenter {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn segment(&self, input: &SegmentInput<'_>) -> Result<SegmentOutput, SegmentError> {
+        validate(input, DEFAULT_PIXEL_BUDGET)?;
+        let key = (input.image.content_hash(), self.cfg.work_side as u64);
+        let prep = self.cache.get_or(key, || {
+            let wi = WorkImage::build(input.image, self.cfg.work_side)?;
+            let g = GeoGraph::new(wi.w, wi.h, &wi.lab, self.cfg.geo.eps, self.cfg.geo.gamma);
+            Ok((wi, g))
+        })?;
+        let (wi, g) = (&prep.0, &prep.1);
+        let (w, h) = (wi.w, wi.h);
+        let lab = init_labels(input, wi, g, &self.cfg)?;
+        let init_fg: Vec<u8> = lab.iter().map(|&v| u8::from(v == FGD || v == PR_FGD)).collect();
+        let mut out = init_fg.clone();
+        if let Some(rc) = crop_rect(&lab, w, h, self.cfg.crop_margin) {
+            let has_bg = lab.iter().any(|&v| v == BGD || v == PR_BGD);
+            if has_bg {
+                let full = wi.bgr_mat()?;
+                let img = Mat::roi(&full, rc)?.try_clone()?;
+                let mut m = Mat::new_rows_cols_with_default(rc.height, rc.width, core::CV_8UC1, Scalar::all(0.0))?;
+                {
+                    let d = m.data_bytes_mut()?;
+                    for yy in 0..rc.height as u32 {
+                        let src = ((yy + rc.y as u32) * w + rc.x as u32) as usize;
+                        let dst = (yy * rc.width as u32) as usize;
+                        d[dst..dst + rc.width as usize].copy_from_slice(&lab[src..src + rc.width as usize]);
+                    }
+                }
+                // GrabCut needs both classes present in its GMM training sets.
+                let d = m.data_bytes()?;
+                let fg_any = d.iter().any(|&v| v == FGD || v == PR_FGD);
+                let bg_any = d.iter().any(|&v| v == BGD || v == PR_BGD);
+                if fg_any && bg_any {
+                    let mut bgm = Mat::default();
+                    let mut fgm = Mat::default();
+                    imgproc::grab_cut(&img, &mut m, rc, &mut bgm, &mut fgm, self.cfg.iterations, imgproc::GC_INIT_WITH_MASK)?;
+                    out.iter_mut().for_each(|v| *v = 0);
+                    let d = m.data_bytes()?;
+                    for yy in 0..rc.height as u32 {
+                        for xx in 0..rc.width as u32 {
+                            let v = d[(yy * rc.width as u32 + xx) as usize];
+                            out[((yy + rc.y as u32) * w + xx + rc.x as u32) as usize] = u8::from(v == FGD || v == PR_FGD);
+                        }
+                    }
+                } else {
+                    out.iter_mut().for_each(|v| *v = 0);
+                    for yy in 0..rc.height as u32 {
+                        for xx in 0..rc.width as u32 {
+                            let v = d[(yy * rc.width as u32 + xx) as usize];
+                            out[((yy + rc.y as u32) * w + xx + rc.x as u32) as usize] = u8::from(v == FGD || v == PR_FGD);
+                        }
+                    }
+                }
+            }
+        }
+        let pos: Vec<(u32, u32)> = input.seeds.iter().filter(|s| s.is_positive()).map(|s| wi.seed_xy(s)).collect();
+        keep_components(&mut out, w, h, &pos);
+        fill_small_holes(&mut out, w, h, (w * h / 400) as usize);
+        let agree = out.iter().zip(&init_fg).filter(|(a, b)| a == b).count() as f32 / out.len().max(1) as f32;
+        Ok(SegmentOutput { mask: wi.up_mask(&out)?, quality: agree })
+    }
+}

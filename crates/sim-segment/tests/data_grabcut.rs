@@ -1,0 +1,31 @@
+//! Real-data check on the GrabCut benchmark (skips when the data is missing, unless CI=true).
+
+use sim_segment::eval::{EvalConfig, run_with};
+use std::path::PathBuf;
+
+fn data_dir() -> PathBuf {
+    std::env::var("SIM_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")))
+}
+
+#[test]
+fn grabcut_default_backend_on_real_images() {
+    let dir = data_dir().join("grabcut");
+    if !dir.join("images").is_dir() {
+        if std::env::var("CI").as_deref() == Ok("true") {
+            panic!("no data at {} and CI=true", dir.display());
+        }
+        println!("skipped: no data at {}", dir.display());
+        return;
+    }
+    let seg = sim_segment::default_segmenter();
+    let cfg = EvalConfig { limit: Some(6), ..EvalConfig::default() };
+    let r = run_with(&dir, &seg, &cfg).expect("eval");
+    println!("grabcut[6] NoC@90={:.2} mIoU@5={:.3}", r.noc90, r.miou5);
+    assert_eq!(r.images, 6);
+    assert!(r.miou5 > 0.85, "mIoU@5 {}", r.miou5);
+    assert!(r.noc90 < 8.0, "NoC@90 {}", r.noc90);
+    let json = serde_json::to_string(&r).expect("serialise");
+    assert!(json.contains("\"noc90\""));
+}

@@ -1,0 +1,159 @@
+//! The localization solver shared by SSL, rig MSL and panoramas (thesis
+//! Eq. 4.3/4.4, 5.3): rank anchors by global descriptor, match each query view
+//! against its top anchors jointly, lift anchor points into the map
+//! (`X^{m_r} = T_{c_r}^{m_r} X^{c_r}`), solve the absolute pose with
+//! `sim_pose::estimate_pose` (P3P for central queries, gP3P for non-central
+//! rigs) and grade the result.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use sim_features::{AnchorFeatures, Features, GlobalDescriptor, MatchOptions, Retrieval, match_descriptors};
+use sim_pose::{Camera, Observation, PoseError, RansacOptions, estimate_pose};
+use sim_proto::v1::LocalizationFailure as Failure;
+
+use crate::Error;
+use crate::anchor::global_descriptor;
+
+/// An anchor as the solver needs it (decoded once, cached by name + version).
+#[derive(Debug, Clone)]
+pub struct CandidateAnchor {
+    /// `sites/{site}/maps/{map}/anchors/{anchor}`.
+    pub name: String,
+    pub version: i64,
+    /// `T_{c_r}^{m_r}`.
+    pub map_from_ref: Isometry3<f64>,
+    /// Frame names of the reference pose (`from` = camera, `to` = map).
+    pub ref_frame: String,
+    pub map_frame: String,
+    pub features: AnchorFeatures,
+    pub global: GlobalDescriptor,
+}
+
+/// One query image: its features, undistorted bearings and its camera in the rig.
+#[derive(Debug, Clone)]
+pub struct QueryView {
+    pub features: Features,
+    pub bearings: Vec<Unit<Vector3<f64>>>,
+    /// `rig_from_camera` = `T_{c_qi}^{m_q}` for rigs, the face rotation for
+    /// panoramas, identity for a single image.
+    pub camera: Camera,
+}
+
+/// Acceptance thresholds.
+#[derive(Debug, Clone, Copy)]
+pub struct SolveOptions {
+    /// Anchors matched per query view (top of the retrieval ranking).
+    pub max_anchors: usize,
+    /// RANSAC inlier threshold, pixels.
+    pub threshold_px: f64,
+    pub min_matches: usize,
+    pub min_inliers: usize,
+    /// Smallest inliers / matches ratio.
+    pub min_inlier_ratio: f64,
+    /// Largest RMS reprojection error over the inliers, pixels.
+    pub max_rms_px: f64,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        Self { max_anchors: 3, threshold_px: 2.0, min_matches: 30, min_inliers: 20, min_inlier_ratio: 0.1, max_rms_px: 1.5 }
+    }
+}
+
+/// The outcome of a solve: a verdict plus what it was based on.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    /// `None` = localized.
+    pub failure: Option<Failure>,
+    pub message: String,
+    /// `T_{m_r}^{rig}` (rig-from-map), when a pose was estimated at all.
+    pub rig_from_map: Option<Isometry3<f64>>,
+    /// Anchors with inliers, most inliers first: (anchor, inliers).
+    pub used: Vec<(Arc<CandidateAnchor>, usize)>,
+    pub matches: usize,
+    pub inliers: usize,
+    pub rms_px: f64,
+}
+
+impl Solution {
+    fn failed(failure: Failure, message: String, matches: usize) -> Self {
+        Self { failure: Some(failure), message, rig_from_map: None, used: vec![], matches, inliers: 0, rms_px: 0.0 }
+    }
+
+    pub fn localized(&self) -> bool {
+        self.failure.is_none()
+    }
+}
+
+/// Localizes the rig of `views` against `anchors`.
+pub fn solve(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], opts: &SolveOptions) -> Result<Solution, Error> {
+    if anchors.is_empty() {
+        return Ok(Solution::failed(Failure::NoCandidateAnchors, "the map has no anchors of this feature type (near the position hint)".into(), 0));
+    }
+    let globals: Vec<(usize, GlobalDescriptor)> = anchors.iter().enumerate().map(|(i, a)| (i, a.global.clone())).collect();
+    let mut obs: Vec<Observation> = Vec::new();
+    let mut obs_anchor: Vec<usize> = Vec::new();
+    let mut ranked_any = false;
+    for (ci, v) in views.iter().enumerate() {
+        if v.features.is_empty() {
+            continue;
+        }
+        let g = global_descriptor(&v.features.descriptors, v.features.kind)?;
+        let ranked = Retrieval::rank(&g, &globals, opts.max_anchors.max(1));
+        ranked_any |= !ranked.is_empty();
+        for (ai, _) in ranked {
+            let a = &anchors[ai];
+            let Ok(ms) = match_descriptors(&v.features.descriptors, &a.features.descriptors, &MatchOptions::default()) else {
+                continue; // incompatible descriptors (other feature type): skip the anchor
+            };
+            for m in ms {
+                let p = a.features.points[m.train as usize];
+                let pw = a.map_from_ref * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                obs.push(Observation { camera: ci, bearing: v.bearings[m.query as usize], point: pw });
+                obs_anchor.push(ai);
+            }
+        }
+    }
+    if !ranked_any {
+        return Ok(Solution::failed(Failure::NoCandidateAnchors, "no anchor is comparable with the query features".into(), 0));
+    }
+    let n = obs.len();
+    if n < opts.min_matches {
+        return Ok(Solution::failed(Failure::TooFewMatches, format!("{n} matches, need at least {}", opts.min_matches), n));
+    }
+    let cameras: Vec<Camera> = views.iter().map(|v| v.camera).collect();
+    let ransac = RansacOptions { threshold: opts.threshold_px, min_inliers: opts.min_inliers, max_iterations: 2000, ..Default::default() };
+    let est = match estimate_pose(&cameras, &obs, &ransac) {
+        Ok(e) => e,
+        Err(e) => {
+            let f = match e {
+                PoseError::TooFewCorrespondences { .. } => Failure::TooFewMatches,
+                PoseError::Degenerate(_) => Failure::DegenerateGeometry,
+                PoseError::TooFewInliers { .. } | PoseError::NoModel => Failure::TooFewInliers,
+                other => return Err(Error::Internal(format!("pose estimation: {other}"))),
+            };
+            return Ok(Solution::failed(f, format!("pose estimation over {n} matches: {e}"), n));
+        }
+    };
+    let mut per = vec![0usize; anchors.len()];
+    for (i, &inl) in est.inliers.iter().enumerate() {
+        if inl {
+            per[obs_anchor[i]] += 1;
+        }
+    }
+    let mut used: Vec<(Arc<CandidateAnchor>, usize)> =
+        per.iter().enumerate().filter(|(_, c)| **c > 0).map(|(i, c)| (anchors[i].clone(), *c)).collect();
+    used.sort_by(|a, b| b.1.cmp(&a.1));
+    let ratio = est.num_inliers as f64 / n as f64;
+    let (failure, message) = if est.num_inliers < opts.min_inliers || ratio < opts.min_inlier_ratio {
+        (Some(Failure::TooFewInliers), format!("{} inliers of {n} matches (ratio {ratio:.2}); need {} and ratio {:.2}", est.num_inliers, opts.min_inliers, opts.min_inlier_ratio))
+    } else if est.degenerate {
+        (Some(Failure::DegenerateGeometry), format!("{} inliers but their geometry is weak (nearly collinear points)", est.num_inliers))
+    } else if !(est.rms_error <= opts.max_rms_px) {
+        (Some(Failure::HighReprojectionError), format!("inlier RMS {:.2} px exceeds {:.2} px", est.rms_error, opts.max_rms_px))
+    } else {
+        (None, format!("localized: {} inliers of {n} matches, RMS {:.2} px, {} anchors", est.num_inliers, est.rms_error, used.len()))
+    };
+    Ok(Solution { failure, message, rig_from_map: Some(est.rig_from_world), used, matches: n, inliers: est.num_inliers, rms_px: est.rms_error })
+}

@@ -1,0 +1,12 @@
+//! `sim-map-store`. `sim-map-store probe` checks a running server's health (containers).
+
+use clap::Parser;
+
+#[tokio::main]
+async fn main() -> anyhow::Result<std::process::ExitCode> {
+    if let Some(code) = sim_kit::probe::maybe_probe(sim_kit::env::MAP_STORE_ADDR, "127.0.0.1:50052").await {
+        return Ok(code);
+    }
+    sim_map_store::run(sim_map_store::Config::parse()).await?;
+    Ok(std::process::ExitCode::SUCCESS)
+}

@@ -1,0 +1,15 @@
+//! Environment variables read only by the session service (the shared ones are
+//! in [`sim_kit::env`]). Each is also a CLI flag; flags override variables.
+
+/// NATS server URL for fan-out between replicas (`nats://127.0.0.1:4222`).
+/// Empty (the default) = the in-process bus: one replica only.
+pub const NATS_URL: &str = "SIM_NATS_URL";
+/// Events kept per session for `resume_after_seq` (default 1024). Also the
+/// `max_messages` of each session's JetStream stream with the NATS bus.
+pub const REPLAY_LOG: &str = "SIM_SESSION_REPLAY_LOG";
+/// Undelivered sequenced events queued per participant before it is treated
+/// as stalled: its queue is dropped and it gets a fresh snapshot (default 512).
+pub const OUTBOX_EVENTS: &str = "SIM_SESSION_OUTBOX_EVENTS";
+/// Seconds an empty session (no local participant) is kept before its state
+/// and replay log are dropped (default 300).
+pub const IDLE_SECS: &str = "SIM_SESSION_IDLE_SECS";

@@ -1,0 +1,120 @@
+//! The sessions of this replica: opened on the first join, subscribed to the
+//! bus, dropped after they have had no local member for the idle period.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Duration;
+
+use sim_kit::principal::Principal;
+use tokio::sync::OnceCell;
+use tracing::Instrument as _;
+
+use crate::bus::{Bus, Sink};
+use crate::outbox::Stats;
+use crate::session::{Info, Session};
+use crate::store::MapStore;
+use crate::Error;
+
+/// Limits of the hub.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    pub replay_log: usize,
+    pub outbox_events: usize,
+    pub idle: Duration,
+}
+
+type Cell = Arc<OnceCell<Arc<Session>>>;
+
+/// See the module docs.
+#[derive(Debug)]
+pub struct Hub {
+    pub store: MapStore,
+    pub limits: Limits,
+    pub stats: Arc<Stats>,
+    bus: Arc<dyn Bus>,
+    sessions: Mutex<HashMap<String, Cell>>,
+    next_conn: AtomicU64,
+}
+
+impl Hub {
+    pub fn new(store: MapStore, bus: Arc<dyn Bus>, limits: Limits) -> Arc<Self> {
+        Arc::new(Self {
+            store,
+            limits,
+            stats: Arc::new(Stats::default()),
+            bus,
+            sessions: Mutex::new(HashMap::new()),
+            next_conn: AtomicU64::new(1),
+        })
+    }
+
+    /// A new connection id.
+    pub fn conn_id(&self) -> u64 {
+        self.next_conn.fetch_add(1, Ordering::Relaxed)
+    }
+
+    fn cell(&self, key: &str) -> Cell {
+        let mut map = self.sessions.lock().unwrap_or_else(|e| e.into_inner());
+        map.entry(key.to_string()).or_default().clone()
+    }
+
+    /// The session of `inspection` (`sites/{site}/inspections/{id}`), opened
+    /// with `principal`'s rights on first use.
+    pub async fn open(&self, site: &str, inspection_id: &str, inspection: &str, principal: &Principal) -> Result<Arc<Session>, Error> {
+        let key = format!("{site}.{inspection_id}");
+        let cell = self.cell(&key);
+        let span = tracing::info_span!("session.hub.open", key = %key);
+        let session = cell
+            .get_or_try_init(|| async {
+                let insp = self.store.get_inspection(principal, inspection).await?;
+                let mut info = Info {
+                    key: key.clone(),
+                    site: site.to_string(),
+                    inspection: inspection.to_string(),
+                    map: insp.map.clone(),
+                    reference_frame: OnceLock::new(),
+                    panoramas: Vec::new(),
+                };
+                if !insp.map.is_empty() {
+                    let map = self.store.get_map(principal, &insp.map).await?;
+                    if !map.frame.is_empty() {
+                        let _ = info.reference_frame.set(map.frame);
+                    }
+                    info.panoramas = self.store.list_panoramas(principal, &insp.map).await?;
+                }
+                let session = Arc::new(Session::new(info, self.limits.replay_log));
+                let sink: Arc<dyn Sink> = session.clone();
+                let topic = self.bus.open(&key, sink).await?;
+                session.set_topic(topic);
+                tracing::info!("session opened");
+                Ok::<_, Error>(session)
+            })
+            .instrument(span)
+            .await?;
+        Ok(session.clone())
+    }
+
+    /// Called when a member left: drops the session after the idle period if
+    /// nobody joined again meanwhile.
+    pub fn release(self: &Arc<Self>, session: &Arc<Session>) {
+        if !session.is_empty() {
+            return;
+        }
+        let hub = Arc::clone(self);
+        let session = Arc::clone(session);
+        tokio::spawn(async move {
+            tokio::time::sleep(hub.limits.idle).await;
+            let mut map = hub.sessions.lock().unwrap_or_else(|e| e.into_inner());
+            let current = map.get(&session.info.key).and_then(|c| c.get()).is_some_and(|s| Arc::ptr_eq(s, &session));
+            if current && session.close_if_empty() {
+                map.remove(&session.info.key);
+                drop(map);
+                if let Ok(topic) = session.topic() {
+                    topic.close();
+                }
+                tracing::info!(key = %session.info.key, "session closed after idle period");
+            }
+        });
+    }
+}
