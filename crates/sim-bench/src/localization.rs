@@ -1,13 +1,216 @@
-//! `sim-bench localization` (not built yet).
+//! `sim-bench localization --dataset DIR [--features orb|sift|xfeat]`: the TUM
+//! SSL protocol through the real stack (gateway -> localization -> map store
+//! on PostgreSQL). Even frames are references; each consecutive pair of
+//! reference frames forms one anchor (RGB-D from `depth/` when present, else
+//! triangulated from the two posed images with ground-truth poses); every odd
+//! frame is a query localized with the service's own retrieval. Last line: one
+//! JSON object with the figures.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use sim_proto::v1 as pb;
+use sim_proto::v1::localization_service_client::LocalizationServiceClient;
+use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
+use tonic::Request;
+use tonic::metadata::MetadataValue;
+use tonic::transport::Channel;
 
 /// Arguments of `sim-bench localization`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Extra arguments.
-    #[arg(trailing_var_arg = true)]
-    pub rest: Vec<String>,
+    /// TUM-style dataset: camera.txt, groundtruth.txt, rgb/<stamp>.png [, depth/<stamp>.png].
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Feature type: orb, sift or xfeat.
+    #[arg(long, default_value = "orb")]
+    pub features: String,
 }
 
-pub async fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("sim-bench localization is not built yet")
+const TOKEN: &str = "bench-bootstrap-token";
+
+struct Dataset {
+    camera: pb::PinholeIntrinsics,
+    frames: Vec<(String, Isometry3<f64>)>,
+}
+
+fn load(dir: &Path) -> anyhow::Result<Dataset> {
+    let mut kv = std::collections::HashMap::new();
+    for line in std::fs::read_to_string(dir.join("camera.txt")).context("camera.txt")?.lines() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        if t.len() >= 2 && !t[0].starts_with('#') {
+            kv.insert(t[0].to_string(), t[1..].iter().filter_map(|s| s.parse::<f64>().ok()).collect::<Vec<_>>());
+        }
+    }
+    let get = |k: &str| kv.get(k).and_then(|v| v.first().copied()).with_context(|| format!("camera.txt: no {k}"));
+    let d = kv.get("dist").cloned().unwrap_or_default();
+    let dk = |i: usize| d.get(i).copied().unwrap_or(0.0);
+    let (mut frames, mut size) = (Vec::new(), (640, 480));
+    for line in std::fs::read_to_string(dir.join("groundtruth.txt")).context("groundtruth.txt")?.lines() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        if t.len() != 8 || t[0].starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = t[1..].iter().map(|s| s.parse()).collect::<Result<_, _>>()?;
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
+        frames.push((t[0].to_string(), Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)));
+    }
+    frames.sort_by(|a, b| a.0.cmp(&b.0));
+    if let Some((name, _)) = frames.first() {
+        let b = std::fs::read(dir.join("rgb").join(format!("{name}.png")))?;
+        if b.len() > 24 {
+            size = (u32::from_be_bytes([b[16], b[17], b[18], b[19]]), u32::from_be_bytes([b[20], b[21], b[22], b[23]]));
+        }
+    }
+    let camera = pb::PinholeIntrinsics {
+        fx: get("fx")?,
+        fy: get("fy")?,
+        cx: get("cx")?,
+        cy: get("cy")?,
+        width: size.0,
+        height: size.1,
+        distortion: Some(pb::Distortion { k1: dk(0), k2: dk(1), p1: dk(2), p2: dk(3), k3: dk(4) }),
+    };
+    Ok(Dataset { camera, frames })
+}
+
+fn authed<T>(msg: T) -> Request<T> {
+    let mut r = Request::new(msg);
+    if let Ok(v) = MetadataValue::try_from(format!("Bearer {TOKEN}")) {
+        r.metadata_mut().insert("authorization", v);
+    }
+    r
+}
+
+fn png(data: Vec<u8>) -> Option<pb::EncodedImage> {
+    Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data })
+}
+
+fn rigid(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTransform> {
+    Some(sim_kit::convert::rigid_to_pb(from, to, iso))
+}
+
+async fn fresh_database() -> anyhow::Result<String> {
+    let admin = std::env::var("SIM_TEST_ADMIN_URL").unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
+    let name = format!("sim_bench_{}", uuid::Uuid::new_v4().simple());
+    let mut conn = <sqlx::PgConnection as sqlx::Connection>::connect(&admin).await.with_context(|| format!("connect {admin}"))?;
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}"))).execute(&mut conn).await?;
+    let (base, _) = admin.rsplit_once('/').context("admin url")?;
+    Ok(format!("{base}/{name}"))
+}
+
+fn pct(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+pub async fn run(args: Args) -> anyhow::Result<()> {
+    let ft = match args.features.as_str() {
+        "orb" => pb::FeatureType::Orb,
+        "sift" => pb::FeatureType::Sift,
+        "xfeat" => pb::FeatureType::Xfeat,
+        other => bail!("--features: orb, sift or xfeat, got {other:?}"),
+    };
+    let ds = load(&args.dataset)?;
+    let objects = std::env::temp_dir().join(format!("sim-bench-objects-{}", uuid::Uuid::new_v4().simple()));
+    let db = fresh_database().await?;
+    let argv = ["sim", "--listen", "127.0.0.1:0", "--database-url", &db, "--bootstrap-token", TOKEN, "--log", "warn"];
+    let mut config = sim::Config::parse_from(argv.iter().copied().chain(["--object-store", &objects.display().to_string()]));
+    config.server.max_message_bytes = config.server.max_message_bytes.max(64 << 20);
+    let stack = sim::Stack::start(&config).await?;
+    let ch = Channel::from_shared(format!("http://{}", stack.gateway_addr))?.connect().await?;
+    let mut ms = MapStoreServiceClient::new(ch.clone());
+    let mut loc = LocalizationServiceClient::new(ch).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
+    ms.create_site(authed(pb::CreateSiteRequest { site: Some(pb::Site { display_name: "bench".into(), ..Default::default() }), site_id: "bench".into(), request_id: String::new() })).await?;
+    let map = pb::Map { display_name: "tum".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
+    let map = ms.create_map(authed(pb::CreateMapRequest { parent: "sites/bench".into(), map: Some(map), map_id: "tum".into(), request_id: String::new() })).await?.into_inner().name;
+
+    let rgb = |i: usize| std::fs::read(args.dataset.join("rgb").join(format!("{}.png", ds.frames[i].0)));
+    let depth_path = |i: usize| args.dataset.join("depth").join(format!("{}.png", ds.frames[i].0));
+    let refs: Vec<usize> = (0..ds.frames.len()).step_by(2).collect();
+    let t0 = Instant::now();
+    let mut anchors = 0;
+    for w in refs.windows(2) {
+        let (i, j) = (w[0], w[1]);
+        let source = if depth_path(i).is_file() {
+            pb::create_anchor_request::Source::Rgbd(pb::RgbdView {
+                image: png(rgb(i)?),
+                depth: Some(pb::DepthImage {
+                    encoding: pb::DepthEncoding::Png16 as i32,
+                    data: std::fs::read(depth_path(i))?,
+                    width: ds.camera.width,
+                    height: ds.camera.height,
+                    units_per_metre: 5000.0,
+                }),
+                camera: Some(ds.camera.clone()),
+                reference_pose: rigid("c_r", "m_r", &ds.frames[i].1),
+            })
+        } else {
+            let posed = |k: usize| -> anyhow::Result<pb::PosedImage> {
+                Ok(pb::PosedImage { image: png(rgb(k)?), camera: Some(ds.camera.clone()), pose: rigid("c_r", "m_r", &ds.frames[k].1) })
+            };
+            pb::create_anchor_request::Source::PosedImages(pb::PosedImages { images: vec![posed(i)?, posed(j)?] })
+        };
+        let req = pb::CreateAnchorRequest { parent: map.clone(), feature_type: ft as i32, source: Some(source), ..Default::default() };
+        match loc.create_anchor(authed(req)).await {
+            Ok(a) => {
+                anchors += 1;
+                println!("anchor from frames {i},{j}: {} keypoints", a.get_ref().keypoint_count);
+            }
+            Err(e) => println!("anchor from frames {i},{j}: {} {}", e.code(), e.message()),
+        }
+    }
+    println!("{anchors} anchors in {:.1} s", t0.elapsed().as_secs_f64());
+
+    let (mut te, mut re, mut ms_q) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut queries, mut localized, mut good) = (0usize, 0usize, 0usize);
+    for q in (1..ds.frames.len()).step_by(2) {
+        queries += 1;
+        let req = pb::LocalizeRequest {
+            map: map.clone(),
+            image: png(rgb(q)?),
+            camera: Some(ds.camera.clone()),
+            local_pose: rigid("c_q", "m_q", &Isometry3::identity()),
+            feature_type: ft as i32,
+            ..Default::default()
+        };
+        let t = Instant::now();
+        let resp = loc.localize(authed(req)).await?.into_inner();
+        ms_q.push(t.elapsed().as_secs_f64() * 1e3);
+        let pose = resp.query_pose.as_ref().filter(|_| resp.verdict == pb::LocalizationVerdict::Localized as i32);
+        let Some(pose) = pose else {
+            println!("query {q}: not localized ({}) {}", resp.failure, resp.message);
+            continue;
+        };
+        localized += 1;
+        let est = sim_kit::convert::rigid("query_pose", Some(pose))?.iso;
+        let gt = ds.frames[q].1;
+        let dt = (est.translation.vector - gt.translation.vector).norm() * 100.0;
+        let dr = (est.rotation.inverse() * gt.rotation).angle().to_degrees();
+        good += usize::from(dt < 5.0 && dr < 5.0);
+        te.push(dt);
+        re.push(dr);
+        println!("query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms", resp.match_count, resp.inlier_count, resp.reprojection_rms_px, ms_q.last().copied().unwrap_or(0.0));
+    }
+    stack.stop().await;
+    let _ = std::fs::remove_dir_all(&objects);
+    let out = serde_json::json!({
+        "features": args.features,
+        "anchors": anchors,
+        "queries": queries,
+        "localized": localized,
+        "median_cm": pct(&mut te, 0.5),
+        "median_deg": pct(&mut re, 0.5),
+        "recall_5cm_5deg": good as f64 / queries.max(1) as f64,
+        "median_query_ms": pct(&mut ms_q.clone(), 0.5),
+        "p95_query_ms": pct(&mut ms_q, 0.95),
+    });
+    println!("{out}");
+    Ok(())
 }

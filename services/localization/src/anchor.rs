@@ -141,6 +141,7 @@ pub fn rgbd_points(f: &Features, cam: &PinholeCamera, depth: &[f32]) -> (Vec<usi
 }
 
 /// One posed view for triangulation: features, camera and `T_c^mr` (camera -> map).
+#[derive(Debug)]
 pub struct PosedFeatures {
     pub features: Features,
     pub camera: PinholeCamera,

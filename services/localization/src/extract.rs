@@ -63,6 +63,7 @@ impl std::fmt::Debug for Extractors {
 }
 
 /// A borrowed or shared extractor.
+#[allow(missing_debug_implementations)]
 pub enum Extractor<'a> {
     Borrowed(&'a dyn FeatureExtractor),
     Shared(Arc<XFeatExtractor>),

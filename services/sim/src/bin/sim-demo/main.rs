@@ -1,6 +1,8 @@
 //! `sim-demo`: the end-to-end demo, run against a live gateway by `scripts/demo`.
 //! Prints a readable summary and writes a JSON report.
 
+mod measure;
+
 use std::time::Instant;
 
 use clap::Parser;
@@ -31,6 +33,37 @@ fn authed<T>(token: &str, msg: T) -> anyhow::Result<Request<T>> {
     let mut r = Request::new(msg);
     r.metadata_mut().insert("authorization", MetadataValue::try_from(format!("Bearer {token}"))?);
     Ok(r)
+}
+
+/// PNG bytes of an RGB8 image.
+fn png_rgb(rgb: &[u8], w: u32, h: u32) -> anyhow::Result<Vec<u8>> {
+    encode_png(rgb, w, h, png::ColorType::Rgb)
+}
+
+/// PNG bytes of an 8-bit grey image.
+fn png_gray(grey: &[u8], w: u32, h: u32) -> anyhow::Result<Vec<u8>> {
+    encode_png(grey, w, h, png::ColorType::Grayscale)
+}
+
+fn encode_png(data: &[u8], w: u32, h: u32, color: png::ColorType) -> anyhow::Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, w, h);
+    enc.set_color(color);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(data)?;
+    Ok(out)
+}
+
+/// Decodes an 8-bit grey PNG.
+fn decode_gray(bytes: &[u8]) -> Option<Vec<u8>> {
+    let dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut reader = dec.read_info().ok()?;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).ok()?;
+    (info.color_type == png::ColorType::Grayscale && info.bit_depth == png::BitDepth::Eight).then(|| {
+        buf.truncate(info.buffer_size());
+        buf
+    })
 }
 
 fn v(x: f64, y: f64, z: f64) -> pb::Vector3 {
@@ -70,6 +103,7 @@ async fn main() -> anyhow::Result<()> {
     println!("  caller: {} (role {})", me.subject, me.role);
 
     // 2. Site, structure, map, inspection, annotation; read back.
+    let ms_channel = channel.clone();
     let mut ms = MapStoreServiceClient::new(channel);
     let run = uuid::Uuid::new_v4().simple().to_string();
     let site_id = format!("demo-{}", &run[..8]);
@@ -156,7 +190,12 @@ async fn main() -> anyhow::Result<()> {
         "radius_query_hits": near.annotations.len(),
     }));
 
-    let report = json!({ "ok": back == annotation && !near.annotations.is_empty(), "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
+    // 3. Segment and measure a rendered spalling region of known area.
+    let m = measure::run(ms_channel.clone(), tok, &inspection.name).await?;
+    let measure_ok = m["area_error_pct"].as_f64().is_some_and(|e| e.abs() < 5.0);
+    steps.push(m);
+
+    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
     if let Some(dir) = std::path::Path::new(&args.report).parent() {
         std::fs::create_dir_all(dir)?;
     }
