@@ -137,20 +137,24 @@ async fn bad_input_gets_clear_statuses() {
 }
 
 #[tokio::test]
-async fn capabilities_of_later_issues_are_unimplemented_not_faked() {
+async fn vision_rpcs_answer_for_real_through_the_gateway() {
     let sb = Sandbox::start().await;
     site(&sb, "s2").await;
+    // Localize checks the image against its camera before any matching.
     let mut loc = LocalizationServiceClient::new(sb.channel.clone());
     let err = loc.localize(authed(BOOTSTRAP, localize(png_1x1(), 1.0, "sites/s2/maps/m"))).await.unwrap_err();
-    assert_eq!(err.code(), Code::Unimplemented, "{err:?}");
-    assert!(err.message().contains("localization"), "{}", err.message());
+    assert_ne!(err.code(), Code::Unimplemented, "{err:?}");
+    assert_ne!(err.code(), Code::Ok);
+    // Segment runs the real default backend: a 1x1 image with one positive seed
+    // is one region of one pixel.
     let mut seg = SegmentationServiceClient::new(sb.channel.clone());
     let req = pb::SegmentRequest {
         image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_1x1() }),
         seeds: vec![pb::Seed { label: pb::SeedLabel::Positive as i32, position: Some(pb::seed::Position::Pixel(pb::Point2 { x: 0.0, y: 0.0 })) }],
         ..Default::default()
     };
-    let err = seg.segment(authed(BOOTSTRAP, req)).await.unwrap_err();
-    assert_eq!(err.code(), Code::Unimplemented, "{err:?}");
+    let resp = seg.segment(authed(BOOTSTRAP, req)).await.unwrap().into_inner();
+    assert_eq!(resp.regions.iter().map(|r| r.pixel_area).sum::<i64>(), 1);
+    assert!(resp.mask.is_some_and(|m| !m.data.is_empty()));
     sb.stop().await;
 }

@@ -1,13 +1,161 @@
-//! `sim-bench segmentation` (not built yet).
+//! `sim-bench segmentation --dataset DIR [--backend NAME] [--mode region|thin]`:
+//! the standard click protocol ([`sim_segment::eval`]: first click at the object's
+//! interior point farthest from its boundary, each next click at the interior point
+//! farthest from the boundary of the largest error region, up to 20 clicks) through
+//! the real service path. The segmentation gRPC server runs in-process on
+//! 127.0.0.1:0; every round is one signed `Segment` call with the image PNG, all
+//! clicks so far and the previous round's mask PNG. The last line is one JSON object.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use sim_kit::CancellationToken;
+use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
+use sim_proto::v1 as pb;
+use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
+use sim_segment::eval::{EvalConfig, run_with};
+use sim_segment::{Image, Mode, SegmentError, SegmentInput, SegmentOutput, Segmenter};
+use sim_segmentation::segment::codec;
+use tonic::service::Interceptor;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Channel;
+use tonic::{Request, Status};
+
+const SECRET: &[u8] = b"sim-bench-segmentation-secret";
 
 /// Arguments of `sim-bench segmentation`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Extra arguments.
-    #[arg(trailing_var_arg = true)]
-    pub rest: Vec<String>,
+    /// Dataset directory with `images/` and `masks/` (matched by file stem).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Backend name sent in every request (empty = the server default).
+    #[arg(long, default_value = "")]
+    pub backend: String,
+    /// Segmentation mode: region or thin.
+    #[arg(long, default_value = "region")]
+    pub mode: String,
+    /// Clicks per image.
+    #[arg(long, default_value_t = 20)]
+    pub max_clicks: usize,
+    /// Only the first N images (sorted by name).
+    #[arg(long)]
+    pub limit: Option<usize>,
 }
 
-pub async fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("sim-bench segmentation is not built yet")
+#[derive(Clone)]
+struct Sign(Principal);
+
+impl Interceptor for Sign {
+    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
+        let mut h = http::HeaderMap::new();
+        self.0.sign_into(SECRET, &mut h);
+        for key in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
+            let v = h.get(key).and_then(|v| v.to_str().ok()).unwrap_or_default();
+            req.metadata_mut().insert(key, v.parse().map_err(|_| Status::internal("principal header"))?);
+        }
+        Ok(req)
+    }
+}
+
+type Client = SegmentationServiceClient<InterceptedService<Channel, Sign>>;
+
+/// A [`Segmenter`] that is one `Segment` RPC per round, so the evaluator drives the service.
+struct GrpcSegmenter {
+    client: Client,
+    handle: tokio::runtime::Handle,
+    backend: String,
+    name: String,
+    /// The current image's PNG, keyed by content hash (encoded once per image).
+    png: Mutex<Option<(u64, Vec<u8>)>>,
+}
+
+fn rpc_error(what: &str, e: impl std::fmt::Display) -> SegmentError {
+    SegmentError::BadImage(format!("{what}: {e}"))
+}
+
+impl GrpcSegmenter {
+    fn image_png(&self, img: &Image) -> Result<Vec<u8>, SegmentError> {
+        let key = img.content_hash();
+        let mut cache = self.png.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((k, png)) = cache.as_ref() {
+            if *k == key {
+                return Ok(png.clone());
+            }
+        }
+        let png = codec::encode_image(img)?;
+        *cache = Some((key, png.clone()));
+        Ok(png)
+    }
+}
+
+impl Segmenter for GrpcSegmenter {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn segment(&self, input: &SegmentInput<'_>) -> Result<SegmentOutput, SegmentError> {
+        let png = |data| Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data });
+        let seeds = input.seeds.iter().map(|s| {
+            let label = if s.is_positive() { pb::SeedLabel::Positive } else { pb::SeedLabel::Negative };
+            let p = pb::Point2 { x: f64::from(s.x), y: f64::from(s.y) };
+            pb::Seed { label: label as i32, position: Some(pb::seed::Position::Pixel(p)) }
+        });
+        let mode = match input.mode {
+            Mode::Region => pb::SegmentationMode::Region,
+            Mode::ThinStructure => pb::SegmentationMode::ThinStructure,
+        };
+        let req = pb::SegmentRequest {
+            image: png(self.image_png(input.image)?),
+            seeds: seeds.collect(),
+            previous_mask: input.prev_mask.map(codec::encode_mask).transpose()?.and_then(png),
+            mode: mode as i32,
+            backend: self.backend.clone(),
+            ..Default::default()
+        };
+        let mut c = self.client.clone();
+        let resp = self.handle.block_on(c.segment(req)).map_err(|s| rpc_error("Segment", format!("{:?}: {}", s.code(), s.message())))?.into_inner();
+        let data = resp.mask.map(|m| m.data).unwrap_or_default();
+        let mask = codec::decode_mask_png(&data).map_err(|e| rpc_error("response mask", e))?;
+        Ok(SegmentOutput { mask, quality: resp.quality as f32 })
+    }
+}
+
+pub async fn run(args: Args) -> anyhow::Result<()> {
+    let mode = match args.mode.as_str() {
+        "region" => Mode::Region,
+        "thin" => Mode::ThinStructure,
+        m => anyhow::bail!("--mode {m:?}: use region or thin"),
+    };
+    let config = sim_segmentation::Config::default();
+    let shutdown = CancellationToken::new();
+    let (listener, addr) = sim_kit::server::bind("127.0.0.1:0").await?;
+    let server = sim_segmentation::build(&config, Verifier::new(SECRET.to_vec()));
+    let serving = tokio::spawn(server.serve(listener, shutdown.clone()));
+    let channel = tonic::transport::Endpoint::from_shared(format!("http://{addr}"))?.connect_lazy();
+    let p = Principal { subject: "tokens/sim-bench".into(), role: Role::Inspector, sites: vec![], issued_at: 0 };
+    let client = SegmentationServiceClient::with_interceptor(channel, Sign(p))
+        .max_decoding_message_size(config.server.max_message_bytes)
+        .max_encoding_message_size(config.server.max_message_bytes);
+    let name = if args.backend.is_empty() { config.backend.clone() } else { args.backend.clone() };
+    let seg = GrpcSegmenter { client, handle: tokio::runtime::Handle::current(), backend: args.backend.clone(), name, png: Mutex::new(None) };
+    let cfg = EvalConfig { max_clicks: args.max_clicks, mode, limit: args.limit, ..EvalConfig::default() };
+    let dataset = args.dataset.clone();
+    let report = tokio::task::spawn_blocking(move || run_with(&dataset, &seg, &cfg)).await??;
+    shutdown.cancel();
+    let _ = serving.await;
+    for r in &report.per_image {
+        println!("{:<16} noc90={:>2} iou@5={:.3}", r.name, r.noc90, r.ious.get(4).or(r.ious.last()).copied().unwrap_or(0.0));
+    }
+    println!("backend={} dataset={} mode={} miou@1={:.4} miou_curve={:?}", report.backend, report.dataset, args.mode, report.miou1, report.miou_curve);
+    let line = serde_json::json!({
+        "images": report.images,
+        "noc85": report.noc85,
+        "noc90": report.noc90,
+        "miou_at_5": report.miou5,
+        "area_ratio_at_5": report.area_ratio5,
+        "boundary_f_at_5": report.bf5,
+        "ms_per_click": report.ms_per_click,
+    });
+    println!("{line}");
+    Ok(())
 }

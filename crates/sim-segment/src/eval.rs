@@ -1,9 +1,9 @@
 //! The standard click-protocol evaluator for interactive segmentation
 //! (Xu et al. 2016 "Deep Interactive Object Selection"; as used by Sofiiuk et al. f-BRS 2020
 //! and RITM 2022): the first click at the object's interior point farthest from its boundary;
-//! each next click at the point farthest from the boundary of the error regions (positive in
-//! a miss, negative in a false alarm, whichever error region is deeper); every round sends all
-//! clicks so far plus the previous mask.
+//! each next click at the interior point farthest from the boundary of the largest error
+//! region (8-connected components of the misses and of the false alarms; positive in a miss,
+//! negative in a false alarm); every round sends all clicks so far plus the previous mask.
 
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -127,7 +127,46 @@ pub fn farthest_interior(region: &[u8], w: u32, h: u32) -> Result<Option<(u32, u
     Ok(best)
 }
 
-/// The next protocol click for prediction `pred` against truth `gt` (None if perfect).
+/// The largest 8-connected component of the non-zero pixels of `m` as a 0/1 map, with
+/// its pixel count; None if `m` is all zero. Ties go to the component found first.
+pub fn largest_component(m: &[u8], w: u32, h: u32) -> Option<(Vec<u8>, usize)> {
+    let (w, h) = (w as i64, h as i64);
+    let mut label = vec![0u32; m.len()];
+    let (mut best, mut best_size, mut next) = (0u32, 0usize, 0u32);
+    let mut stack = Vec::new();
+    for start in 0..m.len() {
+        if m[start] == 0 || label[start] != 0 {
+            continue;
+        }
+        next += 1;
+        label[start] = next;
+        stack.push(start);
+        let mut size = 0usize;
+        while let Some(i) = stack.pop() {
+            size += 1;
+            let (x, y) = (i as i64 % w, i as i64 / w);
+            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                    continue;
+                }
+                let j = (ny * w + nx) as usize;
+                if m[j] != 0 && label[j] == 0 {
+                    label[j] = next;
+                    stack.push(j);
+                }
+            }
+        }
+        if size > best_size {
+            (best, best_size) = (next, size);
+        }
+    }
+    (best_size > 0).then(|| (label.iter().map(|&l| u8::from(l == best)).collect(), best_size))
+}
+
+/// The next protocol click for prediction `pred` against truth `gt` (None if perfect):
+/// the interior point farthest from the boundary of the largest error region, positive
+/// in a miss, negative in a false alarm (a tie goes to the miss).
 pub fn next_click(pred: Option<&Mask>, gt: &Mask) -> Result<Option<Seed>, SegmentError> {
     let (w, h) = (gt.width(), gt.height());
     let Some(pred) = pred else {
@@ -135,14 +174,42 @@ pub fn next_click(pred: Option<&Mask>, gt: &Mask) -> Result<Option<Seed>, Segmen
     };
     let fnm: Vec<u8> = gt.data().iter().zip(pred.data()).map(|(&g, &p)| g & (1 - p)).collect();
     let fpm: Vec<u8> = gt.data().iter().zip(pred.data()).map(|(&g, &p)| p & (1 - g)).collect();
-    let a = farthest_interior(&fnm, w, h)?;
-    let b = farthest_interior(&fpm, w, h)?;
-    Ok(match (a, b) {
-        (Some(a), Some(b)) if b.2 > a.2 => Some(Seed::neg(b.0, b.1)),
-        (Some(a), _) => Some(Seed::pos(a.0, a.1)),
-        (None, Some(b)) => Some(Seed::neg(b.0, b.1)),
-        (None, None) => None,
-    })
+    let (region, positive) = match (largest_component(&fnm, w, h), largest_component(&fpm, w, h)) {
+        (Some(a), Some(b)) if b.1 > a.1 => (b.0, false),
+        (Some(a), _) => (a.0, true),
+        (None, Some(b)) => (b.0, false),
+        (None, None) => return Ok(None),
+    };
+    Ok(farthest_interior(&region, w, h)?.map(|(x, y, _)| if positive { Seed::pos(x, y) } else { Seed::neg(x, y) }))
+}
+
+#[cfg(test)]
+mod click_tests {
+    use super::*;
+
+    #[test]
+    fn next_click_targets_the_largest_error_region() {
+        // Truth: a 20x20 square; the prediction misses its 3x3 corner (9 px, 2 px deep)
+        // and adds a 2x30 false-alarm strip (60 px, 1 px deep): the click is negative, in the strip.
+        let (w, h) = (60u32, 40u32);
+        let mut gt = Mask::zeros(w, h);
+        let mut pred = Mask::zeros(w, h);
+        for y in 5..25 {
+            for x in 5..25 {
+                gt.data_mut()[(y * w + x) as usize] = 1;
+                pred.data_mut()[(y * w + x) as usize] = u8::from(!(x < 8 && y < 8));
+            }
+        }
+        for y in 5..35 {
+            for x in 40..42 {
+                pred.data_mut()[(y * w + x) as usize] = 1;
+            }
+        }
+        let c = next_click(Some(&pred), &gt).expect("click").expect("not perfect");
+        assert!(!c.is_positive() && (40..42).contains(&c.x), "{c:?}");
+        assert_eq!(largest_component(&[1, 0, 1, 1], 4, 1).map(|r| r.1), Some(2));
+        assert!(next_click(Some(&gt), &gt).expect("click").is_none());
+    }
 }
 
 /// Run the protocol on one image.

@@ -66,7 +66,7 @@ pub fn depth_metres(field: &str, d: &pb::DepthImage, size: (u32, u32), max_pixel
     let n = size.0 as usize * size.1 as usize;
     let le16 = |b: &[u8]| b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect::<Vec<u16>>();
     let units = d.units_per_metre;
-    let scale = |v: Vec<u16>| v.into_iter().map(|u| if u == 0 { 0.0 } else { (f64::from(u) / units) as f32 }).collect();
+    let scale = |v: Vec<u16>| -> Vec<f32> { v.into_iter().map(|u| if u == 0 { 0.0 } else { (f64::from(u) / units) as f32 }).collect() };
     let out: Vec<f32> = match pb::DepthEncoding::try_from(d.encoding) {
         Ok(pb::DepthEncoding::RawU16Le) => scale(le16(&d.data)),
         Ok(pb::DepthEncoding::RawF32Le) => d

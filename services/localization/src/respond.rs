@@ -30,7 +30,7 @@ pub struct QueryContext {
 /// and the query was localized with a local pose (see the crate docs).
 pub async fn respond(store: &MapStore, auth: &Auth, sol: &Solution, ctx: &QueryContext) -> Result<pb::LocalizeResponse, Error> {
     let mut out = pb::LocalizeResponse {
-        verdict: if sol.localized() { pb::LocalizationVerdict::Localized } else { pb::LocalizationVerdict::NotLocalized } as i32,
+        verdict: (if sol.localized() { pb::LocalizationVerdict::Localized } else { pb::LocalizationVerdict::NotLocalized }) as i32,
         failure: sol.failure.map_or(pb::LocalizationFailure::Unspecified, |f| f) as i32,
         message: sol.message.clone(),
         anchors_used: sol.used.iter().map(|(a, _)| a.name.clone()).collect(),

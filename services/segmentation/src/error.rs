@@ -3,6 +3,8 @@
 use sim_kit::service_error::InvalidRequest;
 use tonic::Status;
 
+use sim_segment::SegmentError;
+
 use crate::measure::MeasureError;
 
 /// Everything that can go wrong in a segmentation call.
@@ -24,6 +26,16 @@ pub enum Error {
     /// The map store refused or failed to store the annotation.
     #[error("map store: {0}")]
     Store(Status),
+    /// `Segment`: a decoded image would exceed the configured pixel budget.
+    #[error("{field}: {width}x{height} = {pixels} pixels exceeds the budget of {budget}")]
+    ImageTooLarge { field: &'static str, width: u32, height: u32, pixels: u64, budget: u64 },
+    /// `Segment`: the backend cannot run here (model not loadable, no manifest,
+    /// an unknown configured default).
+    #[error("segmentation backend {name:?} is unavailable: {message}")]
+    BackendUnavailable { name: String, message: String },
+    /// `Segment`: the backend rejected its input or failed.
+    #[error("segmentation: {0}")]
+    Segment(#[from] SegmentError),
 }
 
 impl From<sim_kit::names::NameError> for Error {
@@ -53,6 +65,22 @@ impl From<Error> for Status {
             // The store's own status (PERMISSION_DENIED, NOT_FOUND, UNAVAILABLE, ...)
             // is what the caller needs to see; only the message is prefixed.
             Error::Store(s) => Status::new(s.code(), format!("map store: {}", s.message())),
+            e @ Error::ImageTooLarge { .. } => Status::resource_exhausted(e.to_string()),
+            e @ Error::BackendUnavailable { .. } => Status::failed_precondition(e.to_string()),
+            Error::Segment(s) => {
+                let msg = format!("segmentation: {s}");
+                match s {
+                    SegmentError::TooLarge { .. } => Status::resource_exhausted(msg),
+                    SegmentError::Model(_) | SegmentError::Ort(_) => Status::failed_precondition(msg),
+                    SegmentError::OpenCv(_) | SegmentError::Io(_) | SegmentError::Json(_) => Status::internal(msg),
+                    SegmentError::NoSeeds
+                    | SegmentError::NoPositiveSeed
+                    | SegmentError::SeedOutOfRange { .. }
+                    | SegmentError::MaskSize { .. }
+                    | SegmentError::BadImage(_)
+                    | SegmentError::BadRoi(_) => Status::invalid_argument(msg),
+                }
+            }
         }
     }
 }
@@ -74,5 +102,20 @@ mod tests {
         assert_eq!(s.code(), tonic::Code::FailedPrecondition);
         let s: Status = Error::Store(Status::permission_denied("no")).into();
         assert_eq!(s.code(), tonic::Code::PermissionDenied);
+    }
+
+    #[test]
+    fn segment_codes() {
+        let s: Status = Error::Segment(SegmentError::TooLarge { pixels: 10, budget: 5 }).into();
+        assert_eq!(s.code(), tonic::Code::ResourceExhausted);
+        let s: Status = Error::Segment(SegmentError::Model("bad".into())).into();
+        assert_eq!(s.code(), tonic::Code::FailedPrecondition);
+        let s: Status = Error::Segment(SegmentError::NoPositiveSeed).into();
+        assert_eq!(s.code(), tonic::Code::InvalidArgument);
+        let s: Status = Error::ImageTooLarge { field: "image", width: 10, height: 10, pixels: 100, budget: 50 }.into();
+        assert_eq!(s.code(), tonic::Code::ResourceExhausted);
+        assert!(s.message().contains("exceeds the budget of 50"), "{}", s.message());
+        let s: Status = Error::BackendUnavailable { name: "onnx".into(), message: "x".into() }.into();
+        assert_eq!(s.code(), tonic::Code::FailedPrecondition);
     }
 }

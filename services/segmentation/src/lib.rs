@@ -3,12 +3,13 @@
 //!
 //! Requests are fully validated here ([`validate`]). `Measure` ray casts the
 //! boundary onto the request's mesh ([`measure`], Algorithm 1, Eq. 3.1-3.5) and
-//! optionally stores the result as an annotation ([`store`]); `Segment` still
-//! answers `UNIMPLEMENTED`.
+//! optionally stores the result as an annotation ([`store`]); `Segment` runs a
+//! seeded backend of `sim-segment` on the blocking pool ([`segment`]).
 
 pub mod error;
 pub mod measure;
 pub mod proto_conv;
+pub mod segment;
 pub mod service;
 pub mod store;
 pub mod validate;
@@ -20,6 +21,14 @@ use sim_kit::server::SimServer;
 use sim_proto::v1::segmentation_service_server::SegmentationServiceServer;
 
 pub use error::Error;
+
+/// Environment variable: backend used when a `SegmentRequest` names none
+/// (`default`, `grabcut`, `geo-grabcut`, `geo-grabcut-accurate`, `geodesic`,
+/// `superpixel`, `thin`, or `onnx` with a manifest). Default `default`.
+pub const BACKEND_ENV: &str = "SIM_SEGMENTATION_BACKEND";
+/// Environment variable: path of an ONNX model JSON manifest (see
+/// `sim_segment::onnx::Manifest`); enables the `onnx` backend, loaded on first use.
+pub const MODEL_MANIFEST_ENV: &str = "SIM_SEGMENTATION_MODEL_MANIFEST";
 
 /// Segmentation service configuration.
 #[derive(Debug, Clone, Parser)]
@@ -39,6 +48,14 @@ pub struct Config {
     /// Largest decoded image, pixels (larger ones get RESOURCE_EXHAUSTED).
     #[arg(long, env = env::MAX_IMAGE_PIXELS, default_value_t = 40_000_000)]
     pub max_image_pixels: u64,
+
+    /// Segmentation backend for requests that name none.
+    #[arg(long, env = BACKEND_ENV, default_value = segment::backends::DEFAULT)]
+    pub backend: String,
+
+    /// ONNX model manifest (JSON); enables the `onnx` backend.
+    #[arg(long, env = MODEL_MANIFEST_ENV)]
+    pub model_manifest: Option<std::path::PathBuf>,
 }
 
 impl Default for Config {
@@ -57,6 +74,7 @@ pub fn build(config: &Config, verifier: Verifier) -> SimServer {
 /// Runs the service until SIGINT/SIGTERM.
 pub async fn run(config: Config) -> anyhow::Result<()> {
     sim_kit::telemetry::init(config.server.log_format(), &config.server.log_filter);
+    segment::Backends::new(&config.backend, config.model_manifest.clone()).check_default().map_err(anyhow::Error::msg)?;
     let verifier = Verifier::new(config.server.internal_secret_bytes());
     let (listener, _) = sim_kit::server::bind(&config.listen).await?;
     build(&config, verifier).serve(listener, sim_kit::server::shutdown_on_signal()).await?;

@@ -12,6 +12,7 @@ use tonic::{Request, Response, Status};
 use crate::measure::crack::{CrackMeasurement, decode_mask, measure_crack};
 use crate::measure::{AreaMeasurement, BvhCache, PosedCamera, measure_area};
 use crate::store::MapStore;
+use crate::segment::{self, Backends};
 use crate::{Config, Error, proto_conv, validate};
 
 /// BVHs kept for meshes that are sent again (a headset resends its spatial mesh).
@@ -25,6 +26,7 @@ pub struct Segmentation {
     max_image_pixels: u64,
     bvh_cache: Arc<BvhCache>,
     store: MapStore,
+    backends: Arc<Backends>,
 }
 
 impl Segmentation {
@@ -36,6 +38,7 @@ impl Segmentation {
             max_image_pixels: config.max_image_pixels,
             bvh_cache: Arc::new(BvhCache::new(BVH_CACHE_ENTRIES)),
             store: MapStore::connect_lazy(&config.map_store_url, max_bytes),
+            backends: Arc::new(Backends::new(&config.backend, config.model_manifest.clone())),
         }
     }
 }
@@ -89,7 +92,20 @@ impl SegmentationService for Segmentation {
     async fn segment(&self, req: Request<pb::SegmentRequest>) -> Result<Response<pb::SegmentResponse>, Status> {
         self.verifier.principal(&req)?;
         validate::segment(req.get_ref(), self.max_bytes)?;
-        Err(Error::Unimplemented("seeded interactive segmentation").into())
+        let r = req.into_inner();
+        let (backends, max_pixels) = (self.backends.clone(), self.max_image_pixels);
+        let span = tracing::Span::current();
+        let resp = tokio::task::spawn_blocking(move || span.in_scope(|| segment::compute(&backends, &r, max_pixels)))
+            .await
+            .map_err(|e| Status::internal(format!("segmentation task failed: {e}")))??;
+        tracing::info!(
+            backend = %resp.backend,
+            regions = resp.regions.len(),
+            rejected_seeds = resp.rejected_seeds.len(),
+            quality = resp.quality,
+            "segmented"
+        );
+        Ok(Response::new(resp))
     }
 
     #[tracing::instrument(name = "segmentation.measure.run", skip_all)]

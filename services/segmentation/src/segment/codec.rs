@@ -136,6 +136,16 @@ pub fn encode_mask(mask: &Mask) -> Result<Vec<u8>, SegmentError> {
     Ok(buf.to_vec())
 }
 
+/// Encodes a BGR image as a colour PNG (for clients such as `sim-bench`).
+pub fn encode_image(img: &Image) -> Result<Vec<u8>, SegmentError> {
+    let m = cvutil::image_to_mat(img)?;
+    let mut buf = Vector::<u8>::new();
+    if !imgcodecs::imencode(".png", &m, &mut buf, &Vector::new())? {
+        return Err(SegmentError::BadImage("PNG encoding failed".into()));
+    }
+    Ok(buf.to_vec())
+}
+
 /// Decodes a 0/255 mask PNG (as returned in `SegmentResponse.mask`) without a size check.
 pub fn decode_mask_png(data: &[u8]) -> Result<Mask, Error> {
     let img = pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: data.to_vec() };
@@ -156,7 +166,7 @@ mod tests {
         let m = cvutil::mask_to_mat(&mask).expect("mat");
         let mut jpg = Vector::<u8>::new();
         imgcodecs::imencode(".jpg", &m, &mut jpg, &Vector::new()).expect("jpg");
-        assert_eq!(jpeg_size(jpg.as_slice()), Some((7, 5)));
+        assert_eq!(jpeg_size(&jpg.to_vec()), Some((7, 5)));
         assert_eq!(jpeg_size(&[0xFF, 0xD8, 0xFF, 0xDA, 0, 2]), None);
         assert_eq!(png_size(&png[..12]), None);
     }

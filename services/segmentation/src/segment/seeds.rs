@@ -65,7 +65,7 @@ impl Projector {
 
     /// The pixel of a seed point, or None behind the camera.
     pub fn project(&self, x_s: &Point3<f64>) -> Option<Point2<f64>> {
-        self.camera.project(&(self.map_to_camera * (self.seed_to_map * x_s)))
+        self.camera.project(&(self.map_to_camera * (self.seed_to_map * *x_s)))
     }
 }
 

@@ -1,0 +1,118 @@
+//! Engine tests on rendered scenes with exact ground truth.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use common::*;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use sim_geometry::camera::Equirectangular;
+use sim_localization::engine::alignment;
+use sim_localization::panorama;
+use sim_localization::solve::{CandidateAnchor, SolveOptions, solve};
+use sim_proto::v1 as pb;
+use sim_scene::{RenderOptions, render_equirect};
+
+const ORB: pb::FeatureType = pb::FeatureType::Orb;
+
+fn anchor_at(i: usize, cam: &sim_geometry::camera::PinholeCamera) -> std::sync::Arc<CandidateAnchor> {
+    let poses = orbit();
+    let built = engine().rgbd_anchor(ORB, &rgbd_view(cam, &poses[i], i as u64)).unwrap();
+    assert!(built.features.points.len() >= 100, "{} anchor points", built.features.points.len());
+    CandidateAnchor::from_built(&format!("a{i}"), built, poses[i])
+}
+
+#[test]
+fn ssl_rgbd_anchor_localizes_a_nearby_query_within_2cm() {
+    let cam = camera(512, 384, 60.0);
+    let poses = orbit();
+    let a = anchor_at(0, &cam);
+    let q = render(&cam, &poses[1], 0.0, 99);
+    let view = engine().pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
+    assert!(sol.localized(), "{}", sol.message);
+    let est = sol.rig_from_map.unwrap().inverse();
+    let (dt, dr) = cm(&est, &poses[1]);
+    let fid = fiducial_error_cm(&est, &poses[1]);
+    println!("SSL: {} matches {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial corners {fid:.2} cm", sol.matches, sol.inliers);
+    assert!(dt < 2.0 && dr < 1.0, "{dt} cm {dr} deg");
+    // Eq. 4.3 with a device map: the alignment maps the device map onto the reference map.
+    let local = Isometry3::from_parts(Translation3::new(1.0, -2.0, 0.5), UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3));
+    let t = alignment(&est, &local);
+    assert!(((t * local) * poses[1].inverse()).translation.vector.norm() < 0.02);
+}
+
+#[test]
+fn posed_images_anchor_triangulates_and_localizes() {
+    let cam = camera(512, 384, 60.0);
+    let poses = orbit();
+    let posed = |i: usize| {
+        let f = render(&cam, &poses[i], 0.0, i as u64);
+        pb::PosedImage { image: image(&f), camera: Some(intrinsics(&cam)), pose: pose_pb("c_r", "m_r", &poses[i]) }
+    };
+    let built = engine().posed_anchor(ORB, &[posed(0), posed(2)]).unwrap();
+    println!("triangulated anchor: {} points", built.features.points.len());
+    let a = CandidateAnchor::from_built("t0", built, poses[0]);
+    let q = render(&cam, &poses[1], 0.0, 7);
+    let view = engine().pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
+    assert!(sol.localized(), "{}", sol.message);
+    let (dt, dr) = cm(&sol.rig_from_map.unwrap().inverse(), &poses[1]);
+    println!("posed-anchor SSL: err {dt:.2} cm {dr:.3} deg");
+    assert!(dt < 3.0 && dr < 1.0, "{dt} cm {dr} deg");
+}
+
+#[test]
+fn rig_of_three_cameras_solves_when_one_sees_nothing_of_the_anchors() {
+    let cam = camera(512, 384, 60.0);
+    let poses = orbit();
+    let a = anchor_at(0, &cam);
+    // Device map m_q: an arbitrary rigid offset from the reference map.
+    let mq_from_mr = Isometry3::from_parts(Translation3::new(3.0, 1.0, -0.5), UnitQuaternion::from_euler_angles(0.05, -0.1, 0.7));
+    let cams = [poses[1], turned(&poses[1], 15.0, 0.0), turned(&poses[1], 100.0, 0.0)];
+    let views: Vec<_> = cams
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let f = render(&cam, c, 0.0, 50 + i as u64);
+            engine().pinhole_view(ORB, "rig", image(&f).as_ref(), Some(&intrinsics(&cam)), mq_from_mr * c).unwrap()
+        })
+        .collect();
+    let sol = solve(&views, &[a], &SolveOptions::default()).unwrap();
+    assert!(sol.localized(), "{}", sol.message);
+    let (dt, dr) = cm(&sol.rig_from_map.unwrap(), &mq_from_mr);
+    let est_q0 = sol.rig_from_map.unwrap().inverse() * (mq_from_mr * cams[0]);
+    println!("rig MSL: {} inliers, alignment err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm", sol.inliers, fiducial_error_cm(&est_q0, &cams[0]));
+    assert!(dt < 3.0 && dr < 1.0, "{dt} cm {dr} deg");
+}
+
+#[test]
+fn panorama_localizes_against_rgbd_anchors() {
+    let cam = camera(384, 384, 90.0);
+    let poses = orbit();
+    let anchors = vec![anchor_at(0, &cam), anchor_at(2, &cam)];
+    let pano_pose = poses[1];
+    let pano = Equirectangular::new(1024, 512);
+    let f = render_equirect(&bridge().scene, &pano, &pano_pose, &RenderOptions::default());
+    let (views, _) = panorama::views(&engine(), ORB, &image(&f).unwrap(), 4, 0).unwrap();
+    assert_eq!(views.len(), 4);
+    let sol = solve(&views, &anchors, &SolveOptions::default()).unwrap();
+    assert!(sol.localized(), "{}", sol.message);
+    let est = sol.rig_from_map.unwrap().inverse();
+    let (dt, dr) = cm(&est, &pano_pose);
+    println!("panorama: {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm", sol.inliers, fiducial_error_cm(&est, &pano_pose));
+    assert!(dt < 5.0 && dr < 1.0, "{dt} cm {dr} deg");
+}
+
+#[test]
+fn a_different_scene_is_not_localized() {
+    let cam = camera(512, 384, 60.0);
+    let a = anchor_at(0, &cam);
+    let wall = sim_scene::library::spalling_wall(3, false).unwrap();
+    let pose = sim_scene::look_at(&nalgebra::Point3::new(4.0, 0.0, 1.6), &nalgebra::Point3::new(0.0, 0.0, 1.5), &nalgebra::Vector3::z()).unwrap();
+    let f = sim_scene::render_pinhole(&wall.scene, &cam, &pose, &RenderOptions::default());
+    let view = engine().pinhole_view(ORB, "query", image(&f).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
+    println!("other scene: {:?} {}", sol.failure, sol.message);
+    assert!(!sol.localized());
+    assert!(sol.failure.is_some());
+}
