@@ -77,6 +77,7 @@ struct Sent {
 #[derive(Debug, Default)]
 struct Seen {
     poses: u64,
+    batches: u64,
     poses_in_window: u64,
     pose_lat_us: Vec<u32>,
     ann_lat_us: Vec<u32>,
@@ -167,12 +168,15 @@ fn observe(seen: &mut Seen, me: usize, r: pb::JoinResponse, in_window: bool) {
         seen.last_seq = r.seq;
     }
     match r.message {
-        Some(Out::Pose(p)) => {
-            seen.poses += 1;
-            seen.poses_in_window += u64::from(in_window);
-            if let Some(ts) = p.pose.and_then(|s| s.capture_time) {
-                let ns = u128::try_from(ts.seconds).unwrap_or(0) * 1_000_000_000 + u128::try_from(ts.nanos).unwrap_or(0);
-                seen.pose_lat_us.push(micros_since(ns, now));
+        Some(Out::Poses(b)) => {
+            seen.batches += 1;
+            for p in b.poses {
+                seen.poses += 1;
+                seen.poses_in_window += u64::from(in_window);
+                if let Some(ts) = p.pose.and_then(|s| s.capture_time) {
+                    let ns = u128::try_from(ts.seconds).unwrap_or(0) * 1_000_000_000 + u128::try_from(ts.nanos).unwrap_or(0);
+                    seen.pose_lat_us.push(micros_since(ns, now));
+                }
             }
         }
         Some(Out::Annotation(pb::AnnotationEvent { event: Some(pb::annotation_event::Event::Created(a)) })) => {
@@ -352,18 +356,20 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     for t in tasks {
         all.push(t.await.context("participant task")??);
     }
+    let stats = stack.session_stats.clone();
     stack.stop().await;
     let _ = std::fs::remove_dir_all(&objects);
     setup::drop_database(&args.admin_url, &db_name).await;
-    report(&args, &sent, all, cpu, wait);
+    report(&args, &sent, all, cpu, wait, &stats);
     Ok(())
 }
 
-fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64) {
+fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64, stats: &sim_session::Stats) {
     let n = args.participants;
     let load = |v: &[AtomicU64], i: usize| v[i].load(Ordering::Relaxed);
     let (mut expected_poses, mut expected_ann, mut dropped) = (0u64, 0u64, 0u64);
     let (mut pose_lat, mut ann_lat) = (Vec::new(), Vec::new());
+    let mut batches = 0u64;
     let (mut delivered, mut in_window, mut ann_recv, mut reordered, mut seq_reordered, mut resyncs, mut errors) = (0, 0, 0, 0, 0, 0, 0);
     let mut first_error = None;
     for (slot, seen) in all.into_iter().enumerate() {
@@ -375,6 +381,7 @@ fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64) {
         expected_ann += exp_a;
         dropped += exp_a.saturating_sub(seen.ann_received);
         delivered += seen.poses;
+        batches += seen.batches;
         in_window += seen.poses_in_window;
         ann_recv += seen.ann_received;
         reordered += seen.ann_reordered;
@@ -399,6 +406,10 @@ fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64) {
         "annotation_latency_p99_ms": percentile_ms(&ann_lat, 99.0),
         "coalesced": expected_poses.saturating_sub(delivered),
         "coalesced_source": "client side: poses sent by the other participants of each receiver's session minus poses it received (includes any pose still in flight at the end)",
+        "coalesced_server": stats.coalesced_poses(),
+        "pose_batches_received": batches,
+        "poses_per_batch": if batches > 0 { delivered as f64 / batches as f64 } else { 0.0 },
+        "server_resyncs": stats.resyncs(),
         "cpu_percent": cpu / args.seconds * 100.0,
         "cpu_percent_note": "whole process (servers + load generator), summed over cores",
         "cores": cores,
@@ -453,11 +464,13 @@ mod setup {
 
     /// Best effort: drops the benchmark database.
     pub async fn drop_database(admin: &str, name: &str) {
-        if let Ok(mut conn) = <sqlx::PgConnection as sqlx::Connection>::connect(admin).await {
-            let sql = format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)");
-            if let Err(e) = sqlx::query(sqlx::AssertSqlSafe(sql)).execute(&mut conn).await {
-                eprintln!("could not drop database {name}: {e}");
-            }
+        let sql = format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)");
+        let res = match <sqlx::PgConnection as sqlx::Connection>::connect(admin).await {
+            Ok(mut conn) => sqlx::query(sqlx::AssertSqlSafe(sql)).execute(&mut conn).await.map(|_| ()),
+            Err(e) => Err(e),
+        };
+        if let Err(e) = res {
+            eprintln!("could not drop database {name}: {e}");
         }
     }
 

@@ -70,6 +70,9 @@ pub trait Topic: Send + Sync + fmt::Debug {
 pub trait Bus: Send + Sync + fmt::Debug + 'static {
     /// Subscribes `sink` to the session `key` (`{site}.{inspection}`).
     fn open<'a>(&'a self, key: &'a str, sink: Arc<dyn Sink>) -> BoxFuture<'a, Result<Arc<dyn Topic>, Error>>;
+    /// Publishes an event to the session `key` if it is live on some replica
+    /// (without subscribing); `Ok(None)` when it is not.
+    fn publish_if_live<'a>(&'a self, key: &'a str, event: BusEvent) -> BoxFuture<'a, Result<Option<u64>, Error>>;
 }
 
 /// The in-process bus: every replica is in this process (tests can share one
@@ -165,6 +168,30 @@ impl Bus for InProcessBus {
             Ok(handle)
         })
     }
+
+    fn publish_if_live<'a>(&'a self, key: &'a str, event: BusEvent) -> BoxFuture<'a, Result<Option<u64>, Error>> {
+        let topic = lock(&self.topics).get(key).cloned();
+        let seq = topic.map(|t| t.publish(event, self.retain));
+        Box::pin(async move { Ok(seq) })
+    }
+}
+
+impl LocalTopic {
+    /// Assigns the next seq and hands the event to every sink. Sinks run under
+    /// the topic lock, so every replica sees one order.
+    fn publish(&self, event: BusEvent, retain: usize) -> u64 {
+        let mut st = lock(&self.state);
+        st.seq += 1;
+        let seq = st.seq;
+        for (_, sink) in &st.sinks {
+            sink.on_event(seq, &event);
+        }
+        st.retained.push_back((seq, event));
+        while st.retained.len() > retain {
+            st.retained.pop_front();
+        }
+        seq
+    }
 }
 
 struct LocalHandle {
@@ -183,18 +210,7 @@ impl fmt::Debug for LocalHandle {
 
 impl Topic for LocalHandle {
     fn publish(&self, event: BusEvent) -> BoxFuture<'_, Result<u64, Error>> {
-        // Sinks run under the topic lock, so every replica sees one order.
-        let mut st = lock(&self.topic.state);
-        st.seq += 1;
-        let seq = st.seq;
-        for (_, sink) in &st.sinks {
-            sink.on_event(seq, &event);
-        }
-        st.retained.push_back((seq, event));
-        while st.retained.len() > self.retain {
-            st.retained.pop_front();
-        }
-        drop(st);
+        let seq = self.topic.publish(event, self.retain);
         Box::pin(async move { Ok(seq) })
     }
 

@@ -8,6 +8,7 @@ use sim_kit::principal::Principal;
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
 use sim_proto::v1::join_response::Message as Out;
+use tokio::sync::mpsc;
 use tonic::{Status, Streaming};
 use tracing::Instrument as _;
 
@@ -25,6 +26,8 @@ pub struct Joined {
     pub participant: pb::Participant,
     pub kind: pb::ParticipantKind,
     pub frame: Frame,
+    /// The alignment giving `frame`, if any.
+    pub alignment: Option<String>,
     /// The latest pose sent before the participant was aligned.
     pub held_pose: Option<pb::PoseSample>,
 }
@@ -43,20 +46,39 @@ pub struct Connection {
     pub outbox: Arc<Outbox>,
     pub conn: u64,
     pub joined: Option<Joined>,
+    /// Realignment requests from the session (superseded alignments).
+    realign_tx: mpsc::Sender<String>,
+    realign_rx: Option<mpsc::Receiver<String>>,
 }
+
+/// Realignments queued for one connection (they are rare: loop closures).
+const REALIGN_QUEUE: usize = 8;
 
 impl Connection {
     pub fn new(hub: Arc<Hub>, principal: Principal, outbox: Arc<Outbox>) -> Self {
         let conn = hub.conn_id();
-        Self { hub, principal, outbox, conn, joined: None }
+        let (realign_tx, realign_rx) = mpsc::channel(REALIGN_QUEUE);
+        Self { hub, principal, outbox, conn, joined: None, realign_tx, realign_rx: Some(realign_rx) }
     }
 
     /// Serves the stream until the client ends it, it is refused or replaced.
     pub async fn run(mut self, mut inbound: Streaming<pb::JoinRequest>) {
         let span = tracing::info_span!("session.connection.run", conn = self.conn, subject = %self.principal.subject);
+        let mut realign_rx = self.realign_rx.take().unwrap_or_else(|| mpsc::channel(1).1);
         async {
             while !self.outbox.is_closed() {
-                match inbound.message().await {
+                let msg = tokio::select! {
+                    msg = inbound.message() => msg,
+                    Some(name) = realign_rx.recv() => {
+                        // The alignment this participant used was superseded.
+                        if let Err(e) = self.realign(&name).await {
+                            tracing::warn!(error = %e, alignment = %name, "could not move to the superseding alignment");
+                            self.outbox.error(e, "");
+                        }
+                        continue;
+                    }
+                };
+                match msg {
                     Ok(Some(req)) => {
                         if let Err(status) = self.handle(req).await {
                             self.outbox.close(Some(status));
@@ -155,11 +177,13 @@ impl Connection {
             subject: self.principal.subject.clone(),
             participant: participant.clone(),
             frame: frame.clone(),
+            alignment: h.alignment.clone(),
+            realign: self.realign_tx.clone(),
             outbox: self.outbox.clone(),
         };
         let resumed = session.attach(member, h.resume_after_seq, fresh, listed_at)?;
         tracing::info!(resumed, aligned = frame.aligned(), "participant joined");
-        let joined = Joined { session, participant, kind: h.kind, frame, held_pose: None };
+        let joined = Joined { session, participant, kind: h.kind, frame, alignment: h.alignment.clone(), held_pose: None };
         let ev = BusEvent::new(joined.id(), "", Out::ParticipantJoined(joined.participant.clone()));
         if let Err(e) = joined.session.topic()?.publish(ev).await {
             // Joined locally; the others learn of it with the next event.
@@ -218,9 +242,10 @@ impl Connection {
         let name = validate::alignment_name("alignment", name, &j.session.info.site)?;
         let session = j.session.clone();
         let frame = self.resolve_frame(&session, &j.frame.local.clone(), Some(&name)).await?;
-        session.realign(j.id(), self.conn, frame.clone());
+        session.realign(j.id(), self.conn, frame.clone(), &name);
         let Some(j) = self.joined.as_mut() else { return Ok(()) };
         j.frame = frame;
+        j.alignment = Some(name.clone());
         j.participant.aligned = true;
         let id = j.id().to_string();
         let held = j.held_pose.take();

@@ -13,3 +13,8 @@ pub const OUTBOX_EVENTS: &str = "SIM_SESSION_OUTBOX_EVENTS";
 /// Seconds an empty session (no local participant) is kept before its state
 /// and replay log are dropped (default 300).
 pub const IDLE_SECS: &str = "SIM_SESSION_IDLE_SECS";
+/// Milliseconds between two pose batches to one participant (default 4).
+/// Waiting poses (the latest of each sender) leave together, so a large
+/// session costs each receiver at most 1000/N messages per second; 0 sends
+/// as fast as the receiver reads.
+pub const POSE_INTERVAL_MS: &str = "SIM_SESSION_POSE_INTERVAL_MS";

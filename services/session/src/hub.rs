@@ -21,6 +21,8 @@ use crate::Error;
 pub struct Limits {
     pub replay_log: usize,
     pub outbox_events: usize,
+    /// Minimum time between two pose batches to one participant.
+    pub pose_interval: Duration,
     pub idle: Duration,
 }
 
@@ -47,6 +49,11 @@ impl Hub {
             sessions: Mutex::new(HashMap::new()),
             next_conn: AtomicU64::new(1),
         })
+    }
+
+    /// The bus the sessions are on.
+    pub fn bus(&self) -> &Arc<dyn Bus> {
+        &self.bus
     }
 
     /// A new connection id.

@@ -8,6 +8,7 @@
 //! - [`session`]: a session's state folded from its events, replay log, members.
 //! - [`outbox`]: bounded per-participant queues with coalescing pose slots.
 //! - [`bus`]: fan-out between replicas: [`bus::InProcessBus`] or [`nats::NatsBus`].
+//! - [`notify`]: `NotifySiteChange`: panoramas and superseded alignments to live sessions.
 //! - [`frames`]: the frame conversions; [`validate`]: message validation.
 
 pub mod bus;
@@ -17,6 +18,7 @@ pub mod error;
 pub mod frames;
 pub mod hub;
 pub mod nats;
+pub mod notify;
 pub mod ops;
 pub mod outbox;
 pub mod service;
@@ -62,6 +64,10 @@ pub struct Config {
     #[arg(long, env = env::OUTBOX_EVENTS, default_value_t = 512)]
     pub outbox_events: usize,
 
+    /// Milliseconds between two pose batches to one participant.
+    #[arg(long, env = env::POSE_INTERVAL_MS, default_value_t = 4)]
+    pub pose_interval_ms: u64,
+
     /// Seconds an empty session is kept.
     #[arg(long, env = env::IDLE_SECS, default_value_t = 300)]
     pub idle_secs: u64,
@@ -103,6 +109,7 @@ pub fn build_with_bus(config: &Config, verifier: Verifier, bus: Arc<dyn bus::Bus
     let limits = hub::Limits {
         replay_log: config.replay_log.max(1),
         outbox_events: config.outbox_events.max(2),
+        pose_interval: Duration::from_millis(config.pose_interval_ms),
         idle: Duration::from_secs(config.idle_secs),
     };
     let hub = hub::Hub::new(store, bus, limits);

@@ -128,6 +128,25 @@ impl Bus for NatsBus {
             Ok(topic)
         })
     }
+
+    fn publish_if_live<'a>(&'a self, key: &'a str, event: BusEvent) -> BoxFuture<'a, Result<Option<u64>, Error>> {
+        Box::pin(async move {
+            // A session is live somewhere iff a replica created its stream;
+            // publishing to a subject no stream captures gets no ack.
+            let name = format!("SIM_SESSION_{}", key.replace('.', "_"));
+            if self.js.get_stream(&name).await.is_err() {
+                return Ok(None);
+            }
+            let ack = self
+                .js
+                .publish(format!("sim.session.{key}"), event.encode_to_vec().into())
+                .await
+                .map_err(|e| bus_err("publish", e))?
+                .await
+                .map_err(|e| bus_err("publish ack", e))?;
+            Ok(Some(ack.sequence))
+        })
+    }
 }
 
 #[derive(Debug)]

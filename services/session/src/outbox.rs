@@ -5,7 +5,11 @@
 //!   messages. When it is full the participant is stalled; the session then
 //!   replaces the whole queue with one fresh snapshot ([`Outbox::reset`]).
 //! - poses: one slot per sending participant holding only its latest pose; a
-//!   newer pose overwrites an undelivered one (counted in [`Stats`]).
+//!   newer pose overwrites an undelivered one (counted in [`Stats`]). Waiting
+//!   poses leave as one [`pb::PoseBatch`], at most one batch per
+//!   `pose_interval` (0 = as soon as the stream asks), so an all-to-all
+//!   session of N participants costs each receiver a few messages per frame
+//!   instead of N-1 (the message, not the pose, is what costs CPU).
 //!
 //! Pushing never waits, so a stalled client never delays the others.
 
@@ -13,6 +17,7 @@ use std::collections::{HashMap, VecDeque};
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
 
 use futures::Stream;
 use sim_proto::v1 as pb;
@@ -26,6 +31,8 @@ pub struct Stats {
     pub coalesced_poses: AtomicU64,
     /// Poses handed to a response stream.
     pub delivered_poses: AtomicU64,
+    /// Pose batches handed to a response stream.
+    pub pose_batches: AtomicU64,
     /// Stalled participants whose queue was replaced by a snapshot.
     pub resyncs: AtomicU64,
 }
@@ -36,6 +43,9 @@ impl Stats {
     }
     pub fn delivered_poses(&self) -> u64 {
         self.delivered_poses.load(Ordering::Relaxed)
+    }
+    pub fn pose_batches(&self) -> u64 {
+        self.pose_batches.load(Ordering::Relaxed)
     }
     pub fn resyncs(&self) -> u64 {
         self.resyncs.load(Ordering::Relaxed)
@@ -54,7 +64,12 @@ struct Inner {
     pose_order: VecDeque<String>,
     /// `Some(final status)` once closed; the stream ends after the queue drains.
     closed: Option<Option<Status>>,
+    /// When the last pose batch left.
+    last_batch: Option<Instant>,
 }
+
+/// Most poses in one batch (bounds one message's size: ~100 B per pose).
+pub const MAX_POSES_PER_BATCH: usize = 512;
 
 /// See the module docs.
 #[derive(Debug)]
@@ -62,6 +77,7 @@ pub struct Outbox {
     inner: Mutex<Inner>,
     notify: Notify,
     capacity: usize,
+    pose_interval: Duration,
     stats: Arc<Stats>,
 }
 
@@ -69,8 +85,10 @@ pub struct Outbox {
 pub type ResponseStream = Pin<Box<dyn Stream<Item = Result<pb::JoinResponse, Status>> + Send>>;
 
 impl Outbox {
-    pub fn new(capacity: usize, stats: Arc<Stats>) -> Arc<Self> {
-        Arc::new(Self { inner: Mutex::new(Inner::default()), notify: Notify::new(), capacity: capacity.max(2), stats })
+    /// An outbox of at most `capacity` events that sends waiting poses at
+    /// most once per `pose_interval`.
+    pub fn new(capacity: usize, pose_interval: Duration, stats: Arc<Stats>) -> Arc<Self> {
+        Arc::new(Self { inner: Mutex::new(Inner::default()), notify: Notify::new(), capacity: capacity.max(2), pose_interval, stats })
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -149,27 +167,51 @@ impl Outbox {
         self.lock().closed.is_some()
     }
 
-    /// The next item of the response stream, waiting for one.
+    /// The next item of the response stream, waiting for one. Events go
+    /// first; then the waiting poses as one batch, once `pose_interval` has
+    /// passed since the previous batch.
     async fn next(&self) -> Option<Result<pb::JoinResponse, Status>> {
         loop {
-            {
+            let wait_until = {
                 let mut inner = self.lock();
                 if let Some(ev) = inner.events.pop_front() {
                     return Some(Ok(ev));
                 }
-                while let Some(id) = inner.pose_order.pop_front() {
-                    if let Some(p) = inner.poses.remove(&id) {
-                        self.stats.delivered_poses.fetch_add(1, Ordering::Relaxed);
-                        return Some(Ok(pb::JoinResponse { seq: 0, message: Some(pb::join_response::Message::Pose(p)) }));
-                    }
+                let now = Instant::now();
+                let due = inner.last_batch.map_or(now, |t| t + self.pose_interval);
+                if !inner.pose_order.is_empty() && due <= now {
+                    return Some(Ok(self.take_batch(&mut inner, now)));
                 }
                 if let Some(status) = inner.closed.as_mut() {
                     return status.take().map(Err);
                 }
-            }
+                (!inner.pose_order.is_empty()).then_some(due)
+            };
             // notify_one stores a permit when nobody waits, so no wakeup is lost.
-            self.notify.notified().await;
+            match wait_until {
+                Some(due) => {
+                    let _ = tokio::time::timeout_at(due.into(), self.notify.notified()).await;
+                }
+                None => self.notify.notified().await,
+            }
         }
+    }
+
+    /// Moves up to [`MAX_POSES_PER_BATCH`] waiting poses, oldest sender first,
+    /// into one message.
+    fn take_batch(&self, inner: &mut Inner, now: Instant) -> pb::JoinResponse {
+        let n = inner.pose_order.len().min(MAX_POSES_PER_BATCH);
+        let mut poses = Vec::with_capacity(n);
+        while poses.len() < n {
+            let Some(id) = inner.pose_order.pop_front() else { break };
+            if let Some(p) = inner.poses.remove(&id) {
+                poses.push(p);
+            }
+        }
+        inner.last_batch = Some(now);
+        self.stats.delivered_poses.fetch_add(poses.len() as u64, Ordering::Relaxed);
+        self.stats.pose_batches.fetch_add(1, Ordering::Relaxed);
+        pb::JoinResponse { seq: 0, message: Some(pb::join_response::Message::Poses(pb::PoseBatch { poses })) }
     }
 
     /// The response stream draining this outbox.
@@ -192,7 +234,7 @@ mod tests {
     #[tokio::test]
     async fn bounded_queue_coalescing_slots_and_reset() {
         let stats = Arc::new(Stats::default());
-        let ob = Outbox::new(2, stats.clone());
+        let ob = Outbox::new(2, Duration::ZERO, stats.clone());
         assert!(ob.push(pb::JoinResponse { seq: 1, message: None }).is_ok());
         assert!(ob.push(pb::JoinResponse { seq: 2, message: None }).is_ok());
         assert_eq!(ob.push(pb::JoinResponse { seq: 3, message: None }), Err(Full));
@@ -207,8 +249,41 @@ mod tests {
         let items: Vec<_> = ob.clone().stream().collect().await;
         assert_eq!(items.len(), 3, "snapshot, newest pose, final status");
         assert_eq!(items[0].as_ref().map(|r| r.seq).ok(), Some(9));
-        assert!(matches!(&items[1], Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Pose(_)), .. })));
+        match &items[1] {
+            Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(b)), .. }) => {
+                assert_eq!(b.poses.len(), 1);
+                assert_eq!(b.poses[0].pose.as_ref().and_then(|p| p.head.as_ref()).and_then(|h| h.translation).map(|t| t.x), Some(42.0));
+            }
+            other => panic!("expected a pose batch, got {other:?}"),
+        }
         assert!(items[2].is_err());
         assert_eq!(stats.resyncs(), 1);
+    }
+
+    #[tokio::test]
+    async fn waiting_poses_leave_as_one_batch_per_interval() {
+        let stats = Arc::new(Stats::default());
+        let ob = Outbox::new(8, Duration::from_millis(40), stats.clone());
+        ob.offer_pose(pose("a", 1.0));
+        let mut stream = ob.clone().stream();
+        let first = stream.next().await;
+        assert!(matches!(first, Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(ref b)), .. })) if b.poses.len() == 1));
+        // Within the interval: three senders, one of them twice.
+        let t0 = Instant::now();
+        for (id, x) in [("a", 2.0), ("b", 1.0), ("c", 1.0), ("a", 3.0)] {
+            ob.offer_pose(pose(id, x));
+        }
+        // An event is not held back by the pose interval.
+        ob.push(pb::JoinResponse { seq: 5, message: None }).ok();
+        assert_eq!(stream.next().await.and_then(Result::ok).map(|r| r.seq), Some(5), "events go before waiting poses");
+        match stream.next().await {
+            Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(b)), .. })) => {
+                let ids: Vec<_> = b.poses.iter().map(|p| p.participant_id.as_str()).collect();
+                assert_eq!(ids, ["a", "b", "c"], "one pose per sender, oldest sender first");
+            }
+            other => panic!("expected a pose batch, got {other:?}"),
+        }
+        assert!(t0.elapsed() >= Duration::from_millis(35), "the second batch waits for the interval");
+        assert_eq!((stats.delivered_poses(), stats.pose_batches(), stats.coalesced_poses()), (4, 2, 1));
     }
 }

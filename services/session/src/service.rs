@@ -31,9 +31,19 @@ impl SessionService for Sessions {
     #[tracing::instrument(name = "session.service.join", skip_all)]
     async fn join(&self, req: Request<Streaming<pb::JoinRequest>>) -> Result<Response<Self::JoinStream>, Status> {
         let principal = self.verifier.principal(&req)?;
-        let outbox = Outbox::new(self.hub.limits.outbox_events, self.hub.stats.clone());
+        let outbox = Outbox::new(self.hub.limits.outbox_events, self.hub.limits.pose_interval, self.hub.stats.clone());
         let conn = Connection::new(self.hub.clone(), principal, outbox.clone());
         tokio::spawn(conn.run(req.into_inner()));
         Ok(Response::new(outbox.stream()))
+    }
+
+    #[tracing::instrument(name = "session.service.notify_site_change", skip_all)]
+    async fn notify_site_change(
+        &self,
+        req: Request<pb::NotifySiteChangeRequest>,
+    ) -> Result<Response<pb::NotifySiteChangeResponse>, Status> {
+        let principal = self.verifier.principal(&req)?;
+        let sessions_notified = crate::notify::site_change(&self.hub, &principal, req.into_inner()).await?;
+        Ok(Response::new(pb::NotifySiteChangeResponse { sessions_notified }))
     }
 }

@@ -17,6 +17,9 @@ use crate::frames::{self, Frame};
 use crate::outbox::Outbox;
 use crate::Error;
 
+/// Distinct receiver frames whose converted pose is reused within one fan-out.
+const MAX_FRAMES_CACHED: usize = 16;
+
 /// Robot statuses kept for snapshots (latest per target).
 const MAX_ROBOT_STATES: usize = 256;
 
@@ -45,6 +48,11 @@ pub struct Member {
     pub subject: String,
     pub participant: pb::Participant,
     pub frame: Frame,
+    /// The alignment giving `frame`, if any (`sites/{site}/alignments/{a}`).
+    pub alignment: Option<String>,
+    /// Tells the member's connection to move to another alignment (when its
+    /// alignment is superseded by a recompute).
+    pub realign: tokio::sync::mpsc::Sender<String>,
     pub outbox: Arc<Outbox>,
 }
 
@@ -64,6 +72,8 @@ struct State {
     /// Highest annotation version announced by an event (idempotent retries).
     announced: HashMap<String, i64>,
     robot_states: VecDeque<pb::RobotStatus>,
+    /// Panoramas localized since the session opened (in m_r), by name.
+    panoramas_added: BTreeMap<String, pb::Panorama>,
     members: HashMap<String, Member>,
     /// Set when the hub drops the session; attaching then fails.
     closed: bool,
@@ -180,12 +190,13 @@ impl Session {
     }
 
     /// Gives a member a (new) alignment; it gets a fresh snapshot in its new frame.
-    pub fn realign(&self, id: &str, conn: u64, frame: Frame) {
+    pub fn realign(&self, id: &str, conn: u64, frame: Frame, alignment: &str) {
         let mut st = self.lock();
         let Some(mut m) = st.members.remove(id) else { return };
         if m.conn == conn {
             m.participant.aligned = frame.aligned();
             m.frame = frame;
+            m.alignment = Some(alignment.to_string());
             let snap = snapshot(&self.info, &st, &m);
             if m.outbox.push(snap.clone()).is_err() {
                 m.outbox.reset(snap);
@@ -225,6 +236,13 @@ impl Sink for Session {
                 m.outbox.reset(snapshot(&self.info, st, m));
             }
         }
+        if let Some(Message::AlignmentSuperseded(s)) = ev.message() {
+            for m in st.members.values().filter(|m| m.alignment.as_deref() == Some(s.old_alignment.as_str())) {
+                if m.realign.try_send(s.new_alignment.clone()).is_err() {
+                    tracing::warn!(participant = %m.participant.participant_id, alignment = %s.new_alignment, "realignment not queued");
+                }
+            }
+        }
     }
 
     fn on_pose(&self, pose: &pb::ParticipantPose) {
@@ -234,8 +252,21 @@ impl Sink for Session {
             return; // left already
         }
         st.poses.insert(pose.participant_id.clone(), sample.clone());
+        // Members that share a frame (same local frame and alignment) get the
+        // same converted pose: convert once per distinct frame.
+        let mut converted: Vec<(&Frame, Option<pb::ParticipantPose>)> = Vec::new();
         for m in st.members.values().filter(|m| m.participant.participant_id != pose.participant_id) {
-            if let Some(p) = pose_for(m, &pose.participant_id, sample) {
+            let p = match converted.iter().find(|(f, _)| **f == m.frame) {
+                Some((_, p)) => p.clone(),
+                None => {
+                    let p = pose_for(m, &pose.participant_id, sample);
+                    if converted.len() < MAX_FRAMES_CACHED {
+                        converted.push((&m.frame, p.clone()));
+                    }
+                    p
+                }
+            };
+            if let Some(p) = p {
                 m.outbox.offer_pose(p);
             }
         }
@@ -274,6 +305,9 @@ impl State {
                     self.tombstones.insert(name.clone(), seq);
                 }
             },
+            Some(Message::PanoramaAdded(p)) => {
+                self.panoramas_added.insert(p.name.clone(), p.clone());
+            }
             Some(Message::RobotStatus(s)) => {
                 self.robot_states.retain(|o| o.target_id != s.target_id);
                 self.robot_states.push_back(s.clone());
@@ -343,6 +377,10 @@ fn view(m: &Member, seq: u64, ev: &BusEvent) -> Option<pb::JoinResponse> {
             };
             Message::Annotation(pb::AnnotationEvent { event: Some(event) })
         }
+        Message::PanoramaAdded(p) => {
+            let iso = m.frame.from_ref()?;
+            Message::PanoramaAdded(frames::panorama(p, &iso, &m.frame.local)?)
+        }
         Message::RobotTarget(t) => {
             let iso = m.frame.from_ref()?;
             let pose = frames::rigid(t.pose.as_ref()?, &iso, &m.frame.local).ok()?;
@@ -373,7 +411,8 @@ fn snapshot(info: &Info, st: &State, m: &Member) -> pb::JoinResponse {
         let mut annotations: Vec<_> = st.annotations.values().map(|(a, _)| frames::annotation(a, &iso, local)).collect();
         annotations.sort_by(|a, b| a.name.cmp(&b.name));
         snap.annotations = annotations;
-        snap.panoramas = info.panoramas.iter().filter_map(|p| frames::panorama(p, &iso, local)).collect();
+        let initial = info.panoramas.iter().filter(|p| !st.panoramas_added.contains_key(&p.name));
+        snap.panoramas = initial.chain(st.panoramas_added.values()).filter_map(|p| frames::panorama(p, &iso, local)).collect();
     }
     pb::JoinResponse { seq: st.last_seq, message: Some(Message::Snapshot(snap)) }
 }

@@ -69,6 +69,38 @@ impl MapStore {
             .await
     }
 
+    pub async fn get_panorama(&self, p: &Principal, name: &str) -> Result<pb::Panorama, Error> {
+        let req = self.req(p, pb::GetPanoramaRequest { name: name.into() });
+        let mut c = self.client.clone();
+        async move { c.get_panorama(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
+            .instrument(tracing::info_span!("session.store.get_panorama"))
+            .await
+    }
+
+    /// Every inspection of `site` (`sites/{site}`) that is not completed.
+    pub async fn list_open_inspections(&self, p: &Principal, site: &str) -> Result<Vec<pb::Inspection>, Error> {
+        let span = tracing::info_span!("session.store.list_open_inspections", site);
+        async move {
+            let mut out = Vec::new();
+            let mut token = String::new();
+            for _ in 0..MAX_PAGES {
+                let req = self.req(
+                    p,
+                    pb::ListInspectionsRequest { parent: site.into(), page_size: PAGE_SIZE, page_token: token.clone(), ..Default::default() },
+                );
+                let resp = self.client.clone().list_inspections(req).await.map_err(Error::Store)?.into_inner();
+                out.extend(resp.inspections.into_iter().filter(|i| i.state != pb::InspectionState::Completed as i32));
+                if resp.next_page_token.is_empty() {
+                    break;
+                }
+                token = resp.next_page_token;
+            }
+            Ok(out)
+        }
+        .instrument(span)
+        .await
+    }
+
     /// Every annotation of `inspection` (in m_r).
     pub async fn list_annotations(&self, p: &Principal, inspection: &str) -> Result<Vec<pb::Annotation>, Error> {
         let span = tracing::info_span!("session.store.list_annotations", inspection);

@@ -55,11 +55,13 @@ async fn a_stalled_client_does_not_delay_others() {
     while !(got_event && last_x == (N - 1) as f64) {
         let r = vr.next().await;
         match r.message {
-            Some(Out::Pose(p)) => {
-                let head = p.pose.and_then(|p| p.head).expect("head");
-                let x = (a1().inverse() * iso_of(&head)).translation.vector.x;
-                assert!(x.round() >= last_x, "poses of one sender never go back in time");
-                last_x = x.round();
+            Some(Out::Poses(b)) => {
+                for p in b.poses {
+                    let head = p.pose.and_then(|p| p.head).expect("head");
+                    let x = (a1().inverse() * iso_of(&head)).translation.vector.x;
+                    assert!(x.round() >= last_x, "poses of one sender never go back in time");
+                    last_x = x.round();
+                }
             }
             Some(Out::Annotation(_)) => got_event = true,
             _ => {}
@@ -276,8 +278,9 @@ async fn fan_out_across(url_a: &str, url_b: &str, insp: &str) {
     assert!((point - a1() * p).norm() < 1e-9);
     mr.send(head_pose(3.0)).await;
     loop {
-        if let Some(Out::Pose(pp)) = vr.next().await.message {
-            assert_eq!(pp.participant_id, "mr-1");
+        if let Some(Out::Poses(b)) = vr.next().await.message {
+            assert_eq!(b.poses.len(), 1);
+            assert_eq!(b.poses[0].participant_id, "mr-1");
             break;
         }
     }

@@ -67,6 +67,8 @@ pub struct Stack {
     pub session_addr: SocketAddr,
     /// Secret the gateway signs principals with (tests use it to call backends directly).
     pub internal_secret: Vec<u8>,
+    /// Counters of the session service (coalesced and delivered poses, resyncs).
+    pub session_stats: std::sync::Arc<sim_session::Stats>,
     shutdown: CancellationToken,
     tasks: Vec<JoinHandle<()>>,
 }
@@ -116,7 +118,7 @@ impl Stack {
         let mut ss_cfg = sim_session::Config::parse_from(["sim-session"]);
         ss_cfg.server = config.server.clone();
         ss_cfg.map_store_url = url(ms_a);
-        let ss = sim_session::build(&ss_cfg, verifier.clone()).await?;
+        let sim_session::Built { server: ss, stats: session_stats } = sim_session::build_parts(&ss_cfg, verifier.clone()).await?;
 
         let mut gw_cfg = sim_gateway::Config::parse_from(["sim-gateway"]);
         gw_cfg.server = config.server.clone();
@@ -143,6 +145,7 @@ impl Stack {
             segmentation_addr: se_a,
             session_addr: ss_a,
             internal_secret: secret,
+            session_stats,
             shutdown,
             tasks,
         })

@@ -186,7 +186,7 @@ impl Client {
     pub async fn next_event(&mut self) -> pb::JoinResponse {
         loop {
             let r = self.next().await;
-            if !matches!(r.message, Some(Out::Pose(_))) {
+            if !matches!(r.message, Some(Out::Poses(_))) {
                 return r;
             }
         }
@@ -196,7 +196,7 @@ impl Client {
     pub async fn drain_events(&mut self, window: Duration) -> Vec<pb::JoinResponse> {
         let mut out = Vec::new();
         while let Ok(Ok(Some(r))) = tokio::time::timeout(window, self.rx.message()).await {
-            if !matches!(r.message, Some(Out::Pose(_))) {
+            if !matches!(r.message, Some(Out::Poses(_))) {
                 out.push(r);
             }
         }
