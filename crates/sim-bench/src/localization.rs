@@ -28,6 +28,10 @@ pub struct Args {
     /// Feature type: orb, sift or xfeat.
     #[arg(long, default_value = "orb")]
     pub features: String,
+    /// Log filter for the in-process stack, e.g. `sim_localization=debug`
+    /// (prints the per-stage times of every query); no logging when absent.
+    #[arg(long)]
+    pub log: Option<String>,
 }
 
 const TOKEN: &str = "bench-bootstrap-token";
@@ -102,6 +106,20 @@ async fn fresh_database() -> anyhow::Result<String> {
     Ok(format!("{base}/{name}"))
 }
 
+/// CPU time of every thread of this process so far (`/proc/self/task/*/schedstat`,
+/// nanoseconds), milliseconds: the whole in-process stack (gateway, localization,
+/// map store, this client), not PostgreSQL. Robust to other load on the machine,
+/// unlike wall clock.
+fn process_cpu_ms() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return f64::NAN };
+    tasks
+        .filter_map(|t| t.ok())
+        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()))
+        .sum::<f64>()
+        * 1e-6
+}
+
 fn pct(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -118,6 +136,9 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         other => bail!("--features: orb, sift or xfeat, got {other:?}"),
     };
     let ds = load(&args.dataset)?;
+    if let Some(f) = &args.log {
+        sim_kit::telemetry::init(sim_kit::telemetry::LogFormat::Human, f);
+    }
     let objects = std::env::temp_dir().join(format!("sim-bench-objects-{}", uuid::Uuid::new_v4().simple()));
     let db = fresh_database().await?;
     let argv = ["sim", "--listen", "127.0.0.1:0", "--database-url", &db, "--bootstrap-token", TOKEN, "--log", "warn"];
@@ -168,7 +189,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     }
     println!("{anchors} anchors in {:.1} s", t0.elapsed().as_secs_f64());
 
-    let (mut te, mut re, mut ms_q) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut te, mut re, mut ms_q, mut cpu_q) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut queries, mut localized, mut good) = (0usize, 0usize, 0usize);
     for q in (1..ds.frames.len()).step_by(2) {
         queries += 1;
@@ -180,9 +201,10 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             feature_type: ft as i32,
             ..Default::default()
         };
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), process_cpu_ms());
         let resp = loc.localize(authed(req)).await?.into_inner();
         ms_q.push(t.elapsed().as_secs_f64() * 1e3);
+        cpu_q.push(process_cpu_ms() - c);
         let pose = resp.query_pose.as_ref().filter(|_| resp.verdict == pb::LocalizationVerdict::Localized as i32);
         let Some(pose) = pose else {
             println!("query {q}: not localized ({}) {}", resp.failure, resp.message);
@@ -196,7 +218,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         good += usize::from(dt < 5.0 && dr < 5.0);
         te.push(dt);
         re.push(dr);
-        println!("query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms", resp.match_count, resp.inlier_count, resp.reprojection_rms_px, ms_q.last().copied().unwrap_or(0.0));
+        println!("query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms ({:.0} ms cpu)", resp.match_count, resp.inlier_count, resp.reprojection_rms_px, ms_q.last().copied().unwrap_or(0.0), cpu_q.last().copied().unwrap_or(0.0));
     }
     stack.stop().await;
     let _ = std::fs::remove_dir_all(&objects);
@@ -210,6 +232,8 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         "recall_5cm_5deg": good as f64 / queries.max(1) as f64,
         "median_query_ms": pct(&mut ms_q.clone(), 0.5),
         "p95_query_ms": pct(&mut ms_q, 0.95),
+        "median_query_cpu_ms": pct(&mut cpu_q.clone(), 0.5),
+        "p95_query_cpu_ms": pct(&mut cpu_q, 0.95),
     });
     println!("{out}");
     Ok(())

@@ -77,11 +77,11 @@ pub fn depth_metres(field: &str, d: &pb::DepthImage, size: (u32, u32), max_pixel
             .collect(),
         Ok(pb::DepthEncoding::Png16) => {
             let (fmt, w, h) = sim_features::probe(&d.data).map_err(|e| Error::decode(&format!("{field}.data"), e))?;
-            if fmt != sim_features::ImageFormat::Png || (w, h) != size {
-                return Err(Error::invalid(format!("{field}.data: expected a {}x{} PNG, got {fmt:?} {w}x{h}", size.0, size.1)));
-            }
             if u64::from(w) * u64::from(h) > max_pixels {
                 return Err(Error::TooLarge(format!("{field}: depth {w}x{h} exceeds the pixel budget of {max_pixels}")));
+            }
+            if fmt != sim_features::ImageFormat::Png || (w, h) != size {
+                return Err(Error::invalid(format!("{field}.data: expected a {}x{} PNG, got {fmt:?} {w}x{h}", size.0, size.1)));
             }
             let buf = Vector::<u8>::from_slice(&d.data);
             let m = opencv::imgcodecs::imdecode(&buf, opencv::imgcodecs::IMREAD_ANYDEPTH)
@@ -97,7 +97,33 @@ pub fn depth_metres(field: &str, d: &pb::DepthImage, size: (u32, u32), max_pixel
     if out.len() != n {
         return Err(Error::invalid(format!("{field}.data: {} depth values for {n} pixels", out.len())));
     }
+    check_scale(field, d, &out)?;
     Ok(out)
+}
+
+/// INVALID_ARGUMENT when the median valid depth lies outside [`DEPTH_RANGE_M`]:
+/// the depth is in the wrong unit (e.g. `units_per_metre` 1 for a TUM PNG
+/// stored at 5000 units per metre gives kilometres; millimetres sent as
+/// float metres give hundreds of metres). An all-zero depth is left to the
+/// anchor-point count (FAILED_PRECONDITION).
+fn check_scale(field: &str, d: &pb::DepthImage, depth: &[f32]) -> Result<(), Error> {
+    let mut valid: Vec<f32> = depth.iter().step_by(7).copied().filter(|v| *v > 0.0).collect();
+    if valid.is_empty() {
+        return Ok(());
+    }
+    let mid = valid.len() / 2;
+    let median = f64::from(*valid.select_nth_unstable_by(mid, f32::total_cmp).1);
+    if (DEPTH_RANGE_M.0..DEPTH_RANGE_M.1).contains(&median) {
+        return Ok(());
+    }
+    let hint = match pb::DepthEncoding::try_from(d.encoding) {
+        Ok(pb::DepthEncoding::RawF32Le) => "float depth must be in metres".to_string(),
+        _ => format!("check units_per_metre ({}; TUM-style PNGs use 5000, millimetre depth 1000)", d.units_per_metre),
+    };
+    Err(Error::invalid(format!(
+        "{field}: median depth {median:.3} m is outside {}..{} m, so the depth scale is wrong: {hint}",
+        DEPTH_RANGE_M.0, DEPTH_RANGE_M.1
+    )))
 }
 
 /// Depth at a keypoint: mean of the valid 3x3 neighbourhood of the nearest

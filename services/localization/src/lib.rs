@@ -6,9 +6,11 @@
 //! budget and checked against their intrinsics before the map store is asked
 //! for anything. The pipeline ([`engine`], [`solve`]) is the `tum_eval`
 //! protocol of `sim-features`: ORB / RootSIFT / XFeat features, a
-//! vocabulary-free hashed bag-of-words global descriptor for retrieval (stored
-//! with each anchor, so ranking never sees ground truth), joint matching of the
-//! top anchors (default 3), P3P / gP3P LO-RANSAC + LM refinement (`sim-pose`).
+//! VLAD retrieval over a vocabulary trained on the map's own anchors
+//! ([`retrieval`]; the vocabulary-free hashed bag of words stored with each
+//! anchor is the fallback for maps too small to train on — ranking never sees
+//! ground truth), joint matching of the top anchors (default 3), P3P / gP3P
+//! LO-RANSAC + LM refinement (`sim-pose`).
 //!
 //! Behaviour worth knowing:
 //! * `FEATURE_TYPE_UNSPECIFIED` means ORB; anchors record the resolved type and
@@ -31,6 +33,7 @@ pub mod error;
 pub mod extract;
 pub mod panorama;
 pub mod respond;
+pub mod retrieval;
 pub mod service;
 pub mod solve;
 pub mod store;

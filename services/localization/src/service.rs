@@ -17,7 +17,8 @@ use crate::anchor::{BuiltAnchor, select_keyframes};
 use crate::engine::Engine;
 use crate::extract::resolve_feature_type;
 use crate::respond::{QueryContext, respond};
-use crate::solve::{SolveOptions, solve};
+use crate::retrieval::Indexes;
+use crate::solve::{CandidateAnchor, QueryView, Solution, SolveOptions, solve_with};
 use crate::store::{Auth, MapStore};
 use crate::{panorama, update, validate};
 
@@ -31,6 +32,7 @@ pub struct Localization {
     max_bytes: usize,
     pub(crate) engine: Arc<Engine>,
     pub(crate) store: Arc<MapStore>,
+    pub(crate) indexes: Arc<Indexes>,
 }
 
 /// Runs CPU-heavy vision work off the async runtime.
@@ -54,7 +56,31 @@ fn anchor_record(b: &BuiltAnchor, ft: pb::FeatureType, pose: Option<pb::RigidTra
 
 impl Localization {
     pub fn new(verifier: Verifier, max_bytes: usize, engine: Arc<Engine>, store: Arc<MapStore>) -> Self {
-        Self { verifier, max_bytes, engine, store }
+        Self { verifier, max_bytes, engine, store, indexes: Arc::default() }
+    }
+
+    /// Retrieval among `anchors` (the map's VLAD vocabulary, trained on first
+    /// use) and the joint solve, on the blocking pool; logs the stage times.
+    async fn retrieve_and_solve(
+        &self,
+        map: &str,
+        ft: pb::FeatureType,
+        views: Vec<QueryView>,
+        anchors: Vec<Arc<CandidateAnchor>>,
+        opts: SolveOptions,
+        (t_views, t_list): (f64, f64),
+    ) -> Result<Solution, Error> {
+        let (indexes, map_s) = (self.indexes.clone(), map.to_string());
+        let (sol, t_index, t_solve) = blocking(move || {
+            let t = std::time::Instant::now();
+            let r = indexes.retriever(&map_s, ft as i32, &anchors)?;
+            let t_index = t.elapsed().as_secs_f64() * 1e3;
+            let sol = solve_with(&views, &anchors, &r, &opts)?;
+            Ok((sol, t_index, t.elapsed().as_secs_f64() * 1e3 - t_index))
+        })
+        .await?;
+        tracing::debug!(map, views_ms = t_views, list_ms = t_list, index_ms = t_index, solve_ms = t_solve, inliers = sol.inliers, "localization stages");
+        Ok(sol)
     }
 
     async fn store_anchor(&self, auth: &Auth, parent: &str, id: &str, rid: &str, rec: pb::Anchor) -> Result<pb::Anchor, Error> {
@@ -142,10 +168,13 @@ impl LocalizationService for Localization {
         let ft = resolve_feature_type(r.feature_type);
         let local = convert::rigid("local_pose", r.local_pose.as_ref()).map_err(Error::from)?;
         let (engine, img, k) = (self.engine.clone(), r.image.clone(), r.camera.clone());
+        let t0 = std::time::Instant::now();
         let view = blocking(move || engine.pinhole_view(ft, "query", img.as_ref(), k.as_ref(), Isometry3::identity())).await?;
+        let t1 = t0.elapsed().as_secs_f64() * 1e3;
         let anchors = self.store.candidates(&auth, &r.map, ft, r.position_hint.as_ref()).await?;
+        let t2 = t0.elapsed().as_secs_f64() * 1e3 - t1;
         let opts = SolveOptions { max_anchors: max_anchors(r.max_anchors), ..Default::default() };
-        let sol = blocking(move || solve(&[view], &anchors, &opts)).await?;
+        let sol = self.retrieve_and_solve(&r.map, ft, vec![view], anchors, opts, (t1, t2)).await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,
@@ -186,8 +215,7 @@ impl LocalizationService for Localization {
         })
         .await?;
         let anchors = self.store.candidates(&auth, &r.map, ft, r.position_hint.as_ref()).await?;
-        let opts = SolveOptions::default();
-        let sol = blocking(move || solve(&views, &anchors, &opts)).await?;
+        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::default(), (f64::NAN, f64::NAN)).await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,
@@ -214,8 +242,7 @@ impl LocalizationService for Localization {
         let (engine, img, faces, size) = (self.engine.clone(), r.image.clone().unwrap_or_default(), r.cubemap_faces, r.face_size);
         let (views, pano) = blocking(move || panorama::views(&engine, ft, &img, faces, size)).await?;
         let anchors = self.store.candidates(&auth, &r.map, ft, None).await?;
-        let opts = SolveOptions::default();
-        let sol = blocking(move || solve(&views, &anchors, &opts)).await?;
+        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::default(), (f64::NAN, f64::NAN)).await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,

@@ -8,12 +8,12 @@
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
-use sim_features::{AnchorFeatures, Features, GlobalDescriptor, MatchOptions, Retrieval, match_descriptors};
+use sim_features::{AnchorFeatures, Features, GlobalDescriptor, MatchOptions, match_descriptors};
 use sim_pose::{Camera, Observation, PoseError, RansacOptions, estimate_pose};
 use sim_proto::v1::LocalizationFailure as Failure;
 
 use crate::Error;
-use crate::anchor::global_descriptor;
+use crate::retrieval::Retriever;
 
 /// An anchor as the solver needs it (decoded once, cached by name + version).
 #[derive(Debug, Clone)]
@@ -86,12 +86,19 @@ impl Solution {
     }
 }
 
-/// Localizes the rig of `views` against `anchors`.
+/// Localizes the rig of `views` against `anchors`, ranking them with a VLAD
+/// vocabulary trained on `anchors` for this call (see [`solve_with`]).
 pub fn solve(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], opts: &SolveOptions) -> Result<Solution, Error> {
+    solve_with(views, anchors, &Retriever::train(anchors)?, opts)
+}
+
+/// Localizes the rig of `views` against `anchors`: per view, the
+/// `opts.max_anchors` best anchors by `retriever` are matched (ratio + mutual
+/// check), and all views' matches are solved jointly.
+pub fn solve_with(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], retriever: &Retriever, opts: &SolveOptions) -> Result<Solution, Error> {
     if anchors.is_empty() {
         return Ok(Solution::failed(Failure::NoCandidateAnchors, "the map has no anchors of this feature type (near the position hint)".into(), 0));
     }
-    let globals: Vec<(usize, GlobalDescriptor)> = anchors.iter().enumerate().map(|(i, a)| (i, a.global.clone())).collect();
     let mut obs: Vec<Observation> = Vec::new();
     let mut obs_anchor: Vec<usize> = Vec::new();
     let mut ranked_any = false;
@@ -99,10 +106,9 @@ pub fn solve(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], opts: &Solve
         if v.features.is_empty() {
             continue;
         }
-        let g = global_descriptor(&v.features.descriptors, v.features.kind)?;
-        let ranked = Retrieval::rank(&g, &globals, opts.max_anchors.max(1));
+        let ranked = retriever.rank(&v.features.descriptors, v.features.kind, anchors, opts.max_anchors.max(1))?;
         ranked_any |= !ranked.is_empty();
-        for (ai, _) in ranked {
+        for ai in ranked {
             let a = &anchors[ai];
             let Ok(ms) = match_descriptors(&v.features.descriptors, &a.features.descriptors, &MatchOptions::default()) else {
                 continue; // incompatible descriptors (other feature type): skip the anchor

@@ -1,6 +1,8 @@
 //! Rendered ground truth for the localization tests (sim-scene bridge abutment).
 #![allow(dead_code, clippy::unwrap_used)]
 
+pub mod stack;
+
 use std::sync::OnceLock;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
@@ -93,4 +95,27 @@ pub fn fiducial_error_cm(est_map_from_q: &Isometry3<f64>, true_map_from_q: &Isom
     let fid = &bridge().fiducials[1];
     let d = est_map_from_q * true_map_from_q.inverse();
     fid.corners_world.iter().map(|p: &Point3<f64>| (d * p - p).norm() * 100.0).sum::<f64>() / 4.0
+}
+
+/// A TUM-style 16-bit greyscale PNG of `f`'s depth at `units_per_metre`
+/// (depth beyond the 16-bit range, or missing, stored as 0 = no depth).
+pub fn depth_png16(f: &Frame, units_per_metre: f64) -> Vec<u8> {
+    let px: Vec<u8> = f
+        .depth_m
+        .iter()
+        .map(|&d| {
+            let u = f64::from(d) * units_per_metre;
+            if d.is_finite() && d > 0.0 && u < 65535.0 { u.round() as u16 } else { 0 }
+        })
+        .flat_map(u16::to_be_bytes)
+        .collect();
+    let mut out = Vec::new();
+    {
+        let mut e = png::Encoder::new(&mut out, f.width, f.height);
+        e.set_color(png::ColorType::Grayscale);
+        e.set_depth(png::BitDepth::Sixteen);
+        let mut w = e.write_header().unwrap();
+        w.write_image_data(&px).unwrap();
+    }
+    out
 }
