@@ -56,3 +56,97 @@ fn protos_pass_buf_lint() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Every `SIM_*` name the code defines (the env modules), to catch a typo in
+/// a manifest that would silently fall back to a default.
+fn known_env_names() -> Vec<String> {
+    let mut files = vec![root().join("crates/sim-kit/src/env.rs")];
+    for svc in std::fs::read_dir(root().join("services")).expect("services dir").flatten() {
+        files.push(svc.path().join("src/env.rs"));
+        files.push(svc.path().join("src/lib.rs"));
+    }
+    let mut names = Vec::new();
+    for f in files {
+        let Ok(text) = std::fs::read_to_string(&f) else { continue };
+        for part in text.split('"').skip(1).step_by(2) {
+            if part.starts_with("SIM_") || part == "ORT_DYLIB_PATH" {
+                names.push(part.to_string());
+            }
+        }
+    }
+    names
+}
+
+fn docs(path: &std::path::Path) -> Vec<serde_yaml_ng::Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_yaml_ng::Deserializer::from_str(&text)
+        .map(|d| <serde_yaml_ng::Value as serde::Deserialize>::deserialize(d).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .filter(|v| !v.is_null())
+        .collect()
+}
+
+fn s<'a>(v: &'a serde_yaml_ng::Value, path: &[&str]) -> &'a serde_yaml_ng::Value {
+    path.iter().fold(v, |v, k| &v[*k])
+}
+
+#[test]
+fn kubernetes_manifests_are_consistent() {
+    let dir = root().join("deploy/kubernetes");
+    let kust = &docs(&dir.join("kustomization.yaml"))[0];
+    let images: Vec<&str> = kust["images"].as_sequence().expect("images").iter().filter_map(|i| i["name"].as_str()).collect();
+    let mut all = Vec::new();
+    for r in kust["resources"].as_sequence().expect("resources") {
+        all.extend(docs(&dir.join(r.as_str().expect("resource path"))));
+    }
+    let secret_keys: Vec<String> = docs(&dir.join("secret.example.yaml"))[0]["stringData"]
+        .as_mapping()
+        .expect("secret keys")
+        .keys()
+        .filter_map(|k| k.as_str().map(String::from))
+        .collect();
+    let env_names = known_env_names();
+    assert!(env_names.len() > 20, "env names found: {env_names:?}");
+    let kind = |d: &serde_yaml_ng::Value| d["kind"].as_str().unwrap_or_default().to_string();
+    let config = all.iter().find(|d| kind(d) == "ConfigMap").expect("a ConfigMap");
+    for k in config["data"].as_mapping().expect("config data").keys() {
+        let k = k.as_str().unwrap();
+        assert!(env_names.iter().any(|n| n == k), "ConfigMap sets {k}, which no service reads");
+    }
+    let deployments: Vec<_> = all.iter().filter(|d| kind(d) == "Deployment").collect();
+    let names: Vec<&str> = deployments.iter().filter_map(|d| d["metadata"]["name"].as_str()).collect();
+    assert_eq!(names, ["map-store", "localization", "segmentation", "session", "gateway"]);
+    for d in &deployments {
+        let name = d["metadata"]["name"].as_str().unwrap();
+        let pod = s(d, &["spec", "template"]);
+        assert_eq!(s(d, &["spec", "selector", "matchLabels"]), &pod["metadata"]["labels"]["app.kubernetes.io/name"].as_str().map(|n| {
+            let mut m = serde_yaml_ng::Mapping::new();
+            m.insert("app.kubernetes.io/name".into(), n.into());
+            serde_yaml_ng::Value::Mapping(m)
+        }).unwrap(), "{name}: selector matches the pod labels");
+        assert_eq!(s(pod, &["spec", "securityContext", "runAsNonRoot"]).as_bool(), Some(true), "{name} runs as non-root");
+        let c = &pod["spec"]["containers"][0];
+        assert!(images.contains(&c["image"].as_str().unwrap()), "{name}: image listed in the kustomization");
+        let port = c["ports"][0]["containerPort"].as_u64().expect("container port");
+        for probe in ["readinessProbe", "livenessProbe"] {
+            assert_eq!(c[probe]["grpc"]["port"].as_u64(), Some(port), "{name}: {probe} checks grpc.health.v1 on the serving port");
+        }
+        assert!(c["resources"]["requests"]["memory"].is_string(), "{name}: memory request");
+        for e in c["env"].as_sequence().map(Vec::as_slice).unwrap_or_default() {
+            let n = e["name"].as_str().unwrap();
+            assert!(env_names.iter().any(|k| k == n), "{name}: sets {n}, which no service reads");
+            if let Some(key) = e["valueFrom"]["secretKeyRef"]["key"].as_str() {
+                assert!(secret_keys.iter().any(|k| k == key), "{name}: secret key {key} is in secret.example.yaml");
+            }
+        }
+        let svc = all
+            .iter()
+            .find(|x| kind(x) == "Service" && x["metadata"]["name"].as_str() == Some(name))
+            .unwrap_or_else(|| panic!("a Service for {name}"));
+        assert_eq!(svc["spec"]["selector"]["app.kubernetes.io/name"].as_str(), Some(name));
+        assert_eq!(svc["spec"]["ports"][0]["port"].as_u64(), Some(port), "{name}: Service port = container port");
+        let url_key = format!("SIM_{}_URL", name.replace('-', "_").to_uppercase());
+        if let Some(url) = config["data"][url_key.as_str()].as_str() {
+            assert_eq!(url, format!("http://{name}:{port}"), "{url_key} points at the {name} Service");
+        }
+    }
+}

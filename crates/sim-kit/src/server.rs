@@ -8,7 +8,6 @@ use std::time::Duration;
 
 use http::{Request, Response};
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tokio_util::sync::CancellationToken;
 use tonic::body::Body;
 use tonic::server::NamedService;
@@ -165,7 +164,7 @@ impl SimServer {
         let drain = shutdown.clone();
         let health_on_stop = health.clone();
         let services = self.services.clone();
-        let serve = server.serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+        let serve = server.serve_with_incoming_shutdown(incoming(listener), async move {
             drain.cancelled().await;
             for svc in &services {
                 health_on_stop.set_service_status(*svc, ServingStatus::NotServing).await;
@@ -230,4 +229,13 @@ pub fn shutdown_on_signal() -> CancellationToken {
         t.cancel();
     });
     token
+}
+
+/// Accepted connections with TCP_NODELAY (small gRPC messages such as poses
+/// must not wait for Nagle / delayed ACKs) and TCP keepalive. The builder's
+/// `tcp_nodelay` applies only to listeners tonic binds itself.
+fn incoming(listener: tokio::net::TcpListener) -> tonic::transport::server::TcpIncoming {
+    tonic::transport::server::TcpIncoming::from(listener)
+        .with_nodelay(Some(true))
+        .with_keepalive(Some(Duration::from_secs(60)))
 }

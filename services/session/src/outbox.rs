@@ -59,9 +59,11 @@ pub struct Full;
 #[derive(Debug, Default)]
 struct Inner {
     events: VecDeque<pb::JoinResponse>,
-    poses: HashMap<String, pb::ParticipantPose>,
+    /// The latest undelivered pose per sender, shared with the other receivers
+    /// in the same frame (cloned only when it is sent).
+    poses: HashMap<Arc<str>, Arc<pb::ParticipantPose>>,
     /// Senders with a pose waiting, oldest first (fair between senders).
-    pose_order: VecDeque<String>,
+    pose_order: VecDeque<Arc<str>>,
     /// `Some(final status)` once closed; the stream ends after the queue drains.
     closed: Option<Option<Status>>,
     /// When the last pose batch left.
@@ -136,20 +138,25 @@ impl Outbox {
         self.notify.notify_one();
     }
 
-    /// Offers the latest pose of a participant, replacing an unsent one.
-    pub fn offer_pose(&self, pose: pb::ParticipantPose) {
+    /// Offers the latest pose of participant `from`, replacing an unsent one.
+    /// Only the first waiting pose wakes the stream: it then sleeps until the
+    /// batch is due, so a busy session does not wake every receiver for every
+    /// pose.
+    pub fn offer_pose(&self, from: &Arc<str>, pose: Arc<pb::ParticipantPose>) {
         let mut inner = self.lock();
         if inner.closed.is_some() {
             return;
         }
-        let id = pose.participant_id.clone();
-        if inner.poses.insert(id.clone(), pose).is_some() {
+        if inner.poses.insert(from.clone(), pose).is_some() {
             self.stats.coalesced_poses.fetch_add(1, Ordering::Relaxed);
-        } else {
-            inner.pose_order.push_back(id);
+            return;
         }
+        inner.pose_order.push_back(from.clone());
+        let first = inner.pose_order.len() == 1;
         drop(inner);
-        self.notify.notify_one();
+        if first {
+            self.notify.notify_one();
+        }
     }
 
     /// Ends the stream after what is queued, with `status` as its last item.
@@ -205,7 +212,7 @@ impl Outbox {
         while poses.len() < n {
             let Some(id) = inner.pose_order.pop_front() else { break };
             if let Some(p) = inner.poses.remove(&id) {
-                poses.push(p);
+                poses.push(Arc::try_unwrap(p).unwrap_or_else(|shared| (*shared).clone()));
             }
         }
         inner.last_batch = Some(now);
@@ -226,9 +233,13 @@ mod tests {
 
     use super::*;
 
-    fn pose(id: &str, x: f64) -> pb::ParticipantPose {
+    fn pose(id: &str, x: f64) -> (Arc<str>, Arc<pb::ParticipantPose>) {
         let head = sim_kit::convert::rigid_to_pb("head", "m", &nalgebra::Isometry3::translation(x, 0.0, 0.0));
-        pb::ParticipantPose { participant_id: id.into(), pose: Some(pb::PoseSample { head: Some(head), ..Default::default() }) }
+        (Arc::from(id), Arc::new(pb::ParticipantPose { participant_id: id.into(), pose: Some(pb::PoseSample { head: Some(head), ..Default::default() }) }))
+    }
+
+    fn offer(ob: &Outbox, (id, p): (Arc<str>, Arc<pb::ParticipantPose>)) {
+        ob.offer_pose(&id, p);
     }
 
     #[tokio::test]
@@ -239,12 +250,12 @@ mod tests {
         assert!(ob.push(pb::JoinResponse { seq: 2, message: None }).is_ok());
         assert_eq!(ob.push(pb::JoinResponse { seq: 3, message: None }), Err(Full));
         for x in 0..10 {
-            ob.offer_pose(pose("a", f64::from(x)));
+            offer(&ob, pose("a", f64::from(x)));
         }
-        ob.offer_pose(pose("b", 1.0));
+        offer(&ob, pose("b", 1.0));
         assert_eq!(stats.coalesced_poses(), 9);
         ob.reset(pb::JoinResponse { seq: 9, message: None });
-        ob.offer_pose(pose("a", 42.0));
+        offer(&ob, pose("a", 42.0));
         ob.close(Some(Status::aborted("bye")));
         let items: Vec<_> = ob.clone().stream().collect().await;
         assert_eq!(items.len(), 3, "snapshot, newest pose, final status");
@@ -264,14 +275,14 @@ mod tests {
     async fn waiting_poses_leave_as_one_batch_per_interval() {
         let stats = Arc::new(Stats::default());
         let ob = Outbox::new(8, Duration::from_millis(40), stats.clone());
-        ob.offer_pose(pose("a", 1.0));
+        offer(&ob, pose("a", 1.0));
         let mut stream = ob.clone().stream();
         let first = stream.next().await;
         assert!(matches!(first, Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(ref b)), .. })) if b.poses.len() == 1));
         // Within the interval: three senders, one of them twice.
         let t0 = Instant::now();
         for (id, x) in [("a", 2.0), ("b", 1.0), ("c", 1.0), ("a", 3.0)] {
-            ob.offer_pose(pose(id, x));
+            offer(&ob, pose(id, x));
         }
         // An event is not held back by the pose interval.
         ob.push(pb::JoinResponse { seq: 5, message: None }).ok();

@@ -1,0 +1,48 @@
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: segmentation
+  labels: { app.kubernetes.io/name: segmentation, app.kubernetes.io/part-of: sim }
+spec:
+  replicas: 2
+  selector:
+    matchLabels: { app.kubernetes.io/name: segmentation }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: segmentation, app.kubernetes.io/part-of: sim }
+    spec:
+      securityContext: { runAsNonRoot: true, runAsUser: 10001, fsGroup: 10001 }
+      # Graceful shutdown drains in-flight RPCs (SIM_SHUTDOWN_GRACE_SECS).
+      terminationGracePeriodSeconds: 30
+      containers:
+        - name: segmentation
+          image: sim/segmentation
+          ports:
+            - { name: grpc, containerPort: 50054 }
+          envFrom:
+            - configMapRef: { name: sim-config }
+          env:
+            - name: SIM_INTERNAL_SECRET
+              valueFrom: { secretKeyRef: { name: sim-secrets, key: internal-secret } }
+          # grpc.health.v1 of the service itself (Kubernetes >= 1.24).
+          readinessProbe:
+            grpc: { port: 50054 }
+            periodSeconds: 5
+          livenessProbe:
+            grpc: { port: 50054 }
+            initialDelaySeconds: 10
+            periodSeconds: 20
+          resources:
+            requests: { cpu: "1", memory: 2Gi }
+            limits: { memory: 2Gi }
+          securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: segmentation
+  labels: { app.kubernetes.io/name: segmentation, app.kubernetes.io/part-of: sim }
+spec:
+  selector: { app.kubernetes.io/name: segmentation }
+  ports:
+    - { name: grpc, port: 50054, targetPort: grpc, appProtocol: kubernetes.io/h2c }
