@@ -55,7 +55,9 @@ services:
     environment:
       <<: *env
       SIM_LOCALIZATION_ADDR: 0.0.0.0:50053
-    depends_on: [map-store]
+      # Live sessions are told of new panoramas and recomputed alignments.
+      SIM_SESSION_URL: http://session:50055
+    depends_on: [map-store, session]
     healthcheck:
       <<: *grpc-health
       test: ["CMD", "/usr/local/bin/sim-localization", "probe"]

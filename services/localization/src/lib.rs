@@ -24,8 +24,9 @@
 //!   so the device id is the trigger; `store_alignment` is not consulted).
 //! * Loop closure ([`update`]) stores recomputed alignments as new alignments
 //!   with derived ids (`{id}-lc{n}`), since the map store has no UpdateAlignment.
-//!   The session service is not notified from here: the recomputed alignments
-//!   are returned to the caller, who publishes them to live sessions.
+//!   Live sessions are told ([`sessions`], `SessionService.NotifySiteChange`)
+//!   which alignments the new ones supersede, and of every stored panorama, so
+//!   participants' content moves with the corrected map.
 
 pub mod anchor;
 pub mod engine;
@@ -35,6 +36,7 @@ pub mod panorama;
 pub mod respond;
 pub mod retrieval;
 pub mod service;
+pub mod sessions;
 pub mod solve;
 pub mod store;
 pub mod update;
@@ -65,6 +67,11 @@ pub struct Config {
     #[arg(long, env = env::MAP_STORE_URL, default_value = "http://127.0.0.1:50052")]
     pub map_store_url: String,
 
+    /// Session service URL: live sessions are told of stored panoramas and
+    /// recomputed alignments (empty = nobody is told).
+    #[arg(long, env = env::SESSION_URL, default_value = "")]
+    pub session_url: String,
+
     /// Largest decoded image, pixels (larger ones get RESOURCE_EXHAUSTED).
     #[arg(long, env = env::MAX_IMAGE_PIXELS, default_value_t = 40_000_000)]
     pub max_image_pixels: u64,
@@ -84,7 +91,8 @@ impl Default for Config {
 pub fn build(config: &Config, verifier: Verifier) -> SimServer {
     let engine = engine::Engine::new(extract::Extractors::new(extract::ModelPaths::new(models_dir(config))), config.max_image_pixels);
     let store = store::MapStore::new(&config.map_store_url);
-    let svc = service::Localization::new(verifier, config.server.max_message_bytes, Arc::new(engine), Arc::new(store));
+    let svc = service::Localization::new(verifier, config.server.max_message_bytes, Arc::new(engine), Arc::new(store))
+        .with_sessions(sessions::Sessions::new(&config.session_url));
     SimServer::new("localization", config.server.serve_options())
         .add_service(LocalizationServiceServer::new(svc).max_decoding_message_size(config.server.max_message_bytes))
 }

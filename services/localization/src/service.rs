@@ -19,6 +19,7 @@ use crate::extract::resolve_feature_type;
 use crate::respond::{QueryContext, respond};
 use crate::retrieval::Indexes;
 use crate::solve::{CandidateAnchor, QueryView, Solution, SolveOptions, solve_with};
+use crate::sessions::{Sessions, superseded_by};
 use crate::store::{Auth, MapStore};
 use crate::{panorama, update, validate};
 
@@ -33,6 +34,7 @@ pub struct Localization {
     pub(crate) engine: Arc<Engine>,
     pub(crate) store: Arc<MapStore>,
     pub(crate) indexes: Arc<Indexes>,
+    sessions: Sessions,
 }
 
 /// Runs CPU-heavy vision work off the async runtime.
@@ -56,7 +58,13 @@ fn anchor_record(b: &BuiltAnchor, ft: pb::FeatureType, pose: Option<pb::RigidTra
 
 impl Localization {
     pub fn new(verifier: Verifier, max_bytes: usize, engine: Arc<Engine>, store: Arc<MapStore>) -> Self {
-        Self { verifier, max_bytes, engine, store, indexes: Arc::default() }
+        Self { verifier, max_bytes, engine, store, indexes: Arc::default(), sessions: Sessions::default() }
+    }
+
+    /// Tells live sessions of stored panoramas and recomputed alignments.
+    pub fn with_sessions(mut self, sessions: Sessions) -> Self {
+        self.sessions = sessions;
+        self
     }
 
     /// Retrieval among `anchors` (the map's VLAD vocabulary, trained on first
@@ -265,7 +273,9 @@ impl LocalizationService for Localization {
                 panorama_id: r.panorama_id.clone(),
                 request_id: r.request_id.clone(),
             };
-            out.panorama = Some(self.store.create_panorama(&auth, req).await?);
+            let stored = self.store.create_panorama(&auth, req).await?;
+            self.sessions.notify(&auth, &ctx.site, vec![stored.name.clone()], vec![]).await;
+            out.panorama = Some(stored);
         }
         Ok(Response::new(out))
     }
@@ -279,7 +289,9 @@ impl LocalizationService for Localization {
         let site = validate::update_reference_poses(req.get_ref())?;
         p.require_site(&site)?;
         let auth = Auth::from_metadata(req.metadata());
-        Ok(Response::new(update::update_reference_poses(&self.store, &auth, &site, &req.into_inner()).await?))
+        let out = update::update_reference_poses(&self.store, &auth, &site, &req.into_inner()).await?;
+        self.sessions.notify(&auth, &site, vec![], superseded_by(&out.recomputed_alignments)).await;
+        Ok(Response::new(out))
     }
 }
 

@@ -34,7 +34,7 @@ impl Auth {
         )
     }
 
-    fn wrap<T>(&self, msg: T) -> tonic::Request<T> {
+    pub(crate) fn wrap<T>(&self, msg: T) -> tonic::Request<T> {
         let mut r = tonic::Request::new(msg);
         for (h, v) in &self.0 {
             r.metadata_mut().insert(*h, v.clone());

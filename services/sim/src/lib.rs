@@ -108,6 +108,7 @@ impl Stack {
         let mut lo_cfg = sim_localization::Config::parse_from(["sim-localization"]);
         lo_cfg.server = config.server.clone();
         lo_cfg.map_store_url = url(ms_a);
+        lo_cfg.session_url = url(ss_a);
         let lo = sim_localization::build(&lo_cfg, verifier.clone());
 
         let mut se_cfg = sim_segmentation::Config::parse_from(["sim-segmentation"]);
