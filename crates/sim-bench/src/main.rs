@@ -30,6 +30,12 @@ enum Command {
     Session(session::Args),
 }
 
+/// mimalloc instead of glibc malloc: gRPC streaming allocates many small
+/// buffers (protobuf messages, HTTP/2 frames) on every worker thread, and
+/// glibc's arenas serialise them (session fan-out p99 4x lower, BENCHMARKS.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
