@@ -10,7 +10,7 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
-use crate::db::{push_after, push_order, version_error};
+use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::inspections::inspection_name;
 use crate::page::{Cursor, Page, PageRequest};
@@ -387,25 +387,15 @@ impl Store {
 
     /// Deletes an annotation.
     pub async fn delete_annotation(&self, site: &str, inspection: &str, id: &str, expected_version: i64) -> Result<()> {
-        let done = sqlx::query(
+        delete_versioned(
+            &self.pool,
             "DELETE FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3 AND ($4 = 0 OR version = $4)",
+            "SELECT version FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3",
+            &[site, inspection, id],
+            expected_version,
+            "annotation",
+            annotation_name(site, inspection, id),
         )
-        .bind(site)
-        .bind(inspection)
-        .bind(id)
-        .bind(expected_version)
-        .execute(&self.pool)
-        .await?;
-        if done.rows_affected() == 0 {
-            return Err(version_error(
-                &self.pool,
-                "SELECT version FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3",
-                &[site, inspection, id],
-                "annotation",
-                annotation_name(site, inspection, id),
-            )
-            .await);
-        }
-        Ok(())
+        .await
     }
 }

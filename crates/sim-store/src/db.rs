@@ -37,6 +37,29 @@ pub(crate) async fn delete_objects(objects: &dyn crate::Objects, keys: Vec<Strin
     }
 }
 
+/// Deletes one row by its key with an optimistic version check: `delete`
+/// binds `keys` then `expected_version` (0 = any version); when nothing was
+/// deleted, `current` (binding `keys`) tells NOT_FOUND from ABORTED.
+pub(crate) async fn delete_versioned(
+    pool: &sqlx::PgPool,
+    delete: &'static str,
+    current: &'static str,
+    keys: &[&str],
+    expected_version: i64,
+    kind: &'static str,
+    name: String,
+) -> crate::Result<()> {
+    let mut q = sqlx::query(delete);
+    for k in keys {
+        q = q.bind(k.to_string());
+    }
+    let done = q.bind(expected_version).execute(pool).await?;
+    if done.rows_affected() == 0 {
+        return Err(version_error(pool, current, keys, kind, name).await);
+    }
+    Ok(())
+}
+
 /// After a conditional UPDATE/DELETE touched no row: NotFound or Conflict.
 /// `sql` selects `version` by the text ids bound in order.
 pub(crate) async fn version_error(

@@ -2,7 +2,7 @@
 
 use chrono::{DateTime, Utc};
 
-use crate::db::{push_after, push_order, version_error};
+use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
 use crate::structures::structure_name;
@@ -189,15 +189,15 @@ impl Store {
 
     /// Deletes an inspection and its annotations.
     pub async fn delete_inspection(&self, site: &str, id: &str, expected_version: i64) -> Result<()> {
-        let done = sqlx::query("DELETE FROM inspections WHERE site_id = $1 AND id = $2 AND ($3 = 0 OR version = $3)")
-            .bind(site)
-            .bind(id)
-            .bind(expected_version)
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(version_error(&self.pool, "SELECT version FROM inspections WHERE site_id = $1 AND id = $2", &[site, id], "inspection", inspection_name(site, id)).await);
-        }
-        Ok(())
+        delete_versioned(
+            &self.pool,
+            "DELETE FROM inspections WHERE site_id = $1 AND id = $2 AND ($3 = 0 OR version = $3)",
+            "SELECT version FROM inspections WHERE site_id = $1 AND id = $2",
+            &[site, id],
+            expected_version,
+            "inspection",
+            inspection_name(site, id),
+        )
+        .await
     }
 }

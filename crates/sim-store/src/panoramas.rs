@@ -4,7 +4,7 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
-use crate::db::{push_after, push_order, version_error};
+use crate::db::{delete_versioned, push_after, push_order};
 use crate::error::{Error, Result, insert_error};
 use crate::maps::map_name;
 use crate::page::{Cursor, Page, PageRequest};
@@ -140,23 +140,15 @@ impl Store {
 
     /// Deletes a panorama.
     pub async fn delete_panorama(&self, site: &str, map: &str, id: &str, expected_version: i64) -> Result<()> {
-        let done = sqlx::query("DELETE FROM panoramas WHERE site_id = $1 AND map_id = $2 AND id = $3 AND ($4 = 0 OR version = $4)")
-            .bind(site)
-            .bind(map)
-            .bind(id)
-            .bind(expected_version)
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(version_error(
-                &self.pool,
-                "SELECT version FROM panoramas WHERE site_id = $1 AND map_id = $2 AND id = $3",
-                &[site, map, id],
-                "panorama",
-                panorama_name(site, map, id),
-            )
-            .await);
-        }
-        Ok(())
+        delete_versioned(
+            &self.pool,
+            "DELETE FROM panoramas WHERE site_id = $1 AND map_id = $2 AND id = $3 AND ($4 = 0 OR version = $4)",
+            "SELECT version FROM panoramas WHERE site_id = $1 AND map_id = $2 AND id = $3",
+            &[site, map, id],
+            expected_version,
+            "panorama",
+            panorama_name(site, map, id),
+        )
+        .await
     }
 }

@@ -3,7 +3,7 @@
 
 use chrono::{DateTime, Utc};
 
-use crate::db::{push_after, push_order, version_error};
+use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
 use crate::Store;
@@ -151,16 +151,16 @@ impl Store {
 
     /// Deletes a structure with its elements, inspections and their annotations.
     pub async fn delete_structure(&self, site: &str, id: &str, expected_version: i64) -> Result<()> {
-        let done = sqlx::query("DELETE FROM structures WHERE site_id = $1 AND id = $2 AND ($3 = 0 OR version = $3)")
-            .bind(site)
-            .bind(id)
-            .bind(expected_version)
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(version_error(&self.pool, "SELECT version FROM structures WHERE site_id = $1 AND id = $2", &[site, id], "structure", structure_name(site, id)).await);
-        }
-        Ok(())
+        delete_versioned(
+            &self.pool,
+            "DELETE FROM structures WHERE site_id = $1 AND id = $2 AND ($3 = 0 OR version = $3)",
+            "SELECT version FROM structures WHERE site_id = $1 AND id = $2",
+            &[site, id],
+            expected_version,
+            "structure",
+            structure_name(site, id),
+        )
+        .await
     }
 
     /// Creates element `id` of `site/structure`; idempotent on `request_id`.
@@ -222,25 +222,15 @@ impl Store {
 
     /// Deletes an element; annotations on it keep existing without an element.
     pub async fn delete_element(&self, site: &str, structure: &str, id: &str, expected_version: i64) -> Result<()> {
-        let done = sqlx::query(
+        delete_versioned(
+            &self.pool,
             "DELETE FROM elements WHERE site_id = $1 AND structure_id = $2 AND id = $3 AND ($4 = 0 OR version = $4)",
+            "SELECT version FROM elements WHERE site_id = $1 AND structure_id = $2 AND id = $3",
+            &[site, structure, id],
+            expected_version,
+            "element",
+            element_name(site, structure, id),
         )
-        .bind(site)
-        .bind(structure)
-        .bind(id)
-        .bind(expected_version)
-        .execute(&self.pool)
-        .await?;
-        if done.rows_affected() == 0 {
-            return Err(version_error(
-                &self.pool,
-                "SELECT version FROM elements WHERE site_id = $1 AND structure_id = $2 AND id = $3",
-                &[site, structure, id],
-                "element",
-                element_name(site, structure, id),
-            )
-            .await);
-        }
-        Ok(())
+        .await
     }
 }
