@@ -289,9 +289,14 @@ async fn fan_out_across(url_a: &str, url_b: &str, insp: &str) {
 #[tokio::test]
 async fn replicas_over_nats_jetstream() {
     let url = std::env::var("SIM_TEST_NATS_URL").unwrap_or_else(|_| "nats://127.0.0.1:4222".into());
-    let Ok(bus_a) = sim_session::nats::NatsBus::connect(&url, 64).await else {
-        eprintln!("SKIPPED: no NATS server at {url}");
-        return;
+    let bus_a = match sim_session::nats::NatsBus::connect(&url, 64).await {
+        Ok(b) => b,
+        // scripts/setup.sh starts `nats-server -js`; CI must not skip this.
+        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => panic!("no NATS server at {url} under CI=true: {e}"),
+        Err(_) => {
+            eprintln!("skipped: no NATS server at {url}");
+            return;
+        }
     };
     let bus_b = sim_session::nats::NatsBus::connect(&url, 64).await.expect("second connection");
     let h = Harness::start().await;
