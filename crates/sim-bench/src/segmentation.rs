@@ -4,10 +4,14 @@
 //! farthest from the boundary of the largest error region, up to 20 clicks) through
 //! the real service path. The segmentation gRPC server runs in-process on
 //! 127.0.0.1:0; every round is one signed `Segment` call with the image PNG, all
-//! clicks so far and the previous round's mask PNG. The last line is one JSON object.
+//! clicks so far and the previous round's mask PNG. The last line is one JSON object;
+//! `ms_per_click` is wall time per round trip, `cpu_ms_per_click` the on-CPU time
+//! of the whole process (client and server threads) per round trip, which a
+//! loaded machine does not inflate.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use sim_kit::CancellationToken;
 use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
@@ -68,6 +72,20 @@ struct GrpcSegmenter {
     name: String,
     /// The current image's PNG, keyed by content hash (encoded once per image).
     png: Mutex<Option<(u64, Vec<u8>)>>,
+    /// On-CPU time of the whole process (client + in-process server) inside
+    /// `segment` calls, ns, and the number of calls.
+    cpu_ns: AtomicU64,
+    calls: AtomicU64,
+}
+
+/// On-CPU nanoseconds of every thread of this process (`/proc/self/task/*/schedstat`).
+/// On a shared machine wall time mostly measures the scheduler; this measures the work.
+fn process_cpu_ns() -> u64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return 0 };
+    dir.filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()))
+        .sum()
 }
 
 fn rpc_error(what: &str, e: impl std::fmt::Display) -> SegmentError {
@@ -86,6 +104,17 @@ impl GrpcSegmenter {
         let png = codec::encode_image(img)?;
         *cache = Some((key, png.clone()));
         Ok(png)
+    }
+}
+
+/// Adds the CPU time since `.1` to the segmenter's totals when dropped (after the
+/// response mask is decoded, so the client's share is counted too).
+struct Count<'a>(&'a GrpcSegmenter, u64);
+
+impl Drop for Count<'_> {
+    fn drop(&mut self) {
+        self.0.cpu_ns.fetch_add(process_cpu_ns().saturating_sub(self.1), Ordering::Relaxed);
+        self.0.calls.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -113,6 +142,8 @@ impl Segmenter for GrpcSegmenter {
             ..Default::default()
         };
         let mut c = self.client.clone();
+        let cpu0 = process_cpu_ns();
+        let _count = Count(self, cpu0);
         let resp = self.handle.block_on(c.segment(req)).map_err(|s| rpc_error("Segment", format!("{:?}: {}", s.code(), s.message())))?.into_inner();
         let data = resp.mask.map(|m| m.data).unwrap_or_default();
         let mask = codec::decode_mask_png(&data).map_err(|e| rpc_error("response mask", e))?;
@@ -137,16 +168,30 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         .max_decoding_message_size(config.server.max_message_bytes)
         .max_encoding_message_size(config.server.max_message_bytes);
     let name = if args.backend.is_empty() { config.backend.clone() } else { args.backend.clone() };
-    let seg = GrpcSegmenter { client, handle: tokio::runtime::Handle::current(), backend: args.backend.clone(), name, png: Mutex::new(None) };
+    let seg = Arc::new(GrpcSegmenter {
+        client,
+        handle: tokio::runtime::Handle::current(),
+        backend: args.backend.clone(),
+        name,
+        png: Mutex::new(None),
+        cpu_ns: AtomicU64::new(0),
+        calls: AtomicU64::new(0),
+    });
+    let counters = seg.clone();
     let cfg = EvalConfig { max_clicks: args.max_clicks, mode, limit: args.limit, ..EvalConfig::default() };
     let dataset = args.dataset.clone();
-    let report = tokio::task::spawn_blocking(move || run_with(&dataset, &seg, &cfg)).await??;
+    let report = tokio::task::spawn_blocking(move || run_with(&dataset, seg.as_ref(), &cfg)).await??;
+    let calls = counters.calls.load(Ordering::Relaxed).max(1);
+    let cpu_ms = counters.cpu_ns.load(Ordering::Relaxed) as f64 / calls as f64 / 1e6;
     shutdown.cancel();
     let _ = serving.await;
     for r in &report.per_image {
         println!("{:<16} noc90={:>2} iou@5={:.3}", r.name, r.noc90, r.ious.get(4).or(r.ious.last()).copied().unwrap_or(0.0));
     }
-    println!("backend={} dataset={} mode={} miou@1={:.4} miou_curve={:?}", report.backend, report.dataset, args.mode, report.miou1, report.miou_curve);
+    let curve = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+    println!("backend={} dataset={} mode={} miou@1={:.4}", report.backend, report.dataset, args.mode, report.miou1);
+    println!("iou per click: {}", curve(&report.miou_curve));
+    println!("boundary F ({} px) per click: {}", report.config.bf_tol, curve(&report.bf_curve));
     let line = serde_json::json!({
         "images": report.images,
         "noc85": report.noc85,
@@ -155,6 +200,8 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         "area_ratio_at_5": report.area_ratio5,
         "boundary_f_at_5": report.bf5,
         "ms_per_click": report.ms_per_click,
+        "cpu_ms_per_click": cpu_ms,
+        "calls": calls,
     });
     println!("{line}");
     Ok(())

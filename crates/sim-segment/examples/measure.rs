@@ -18,6 +18,9 @@ fn backend(name: &str) -> Option<Box<dyn Segmenter>> {
             if let Some(v) = env("BORDER_OFF") { c.geo.border_offset = v as f32; }
             if let Some(v) = env("EPS") { c.geo.eps = v as f32; }
             if let Some(v) = env("RADIUS") { c.seed_radius = v as f32; c.geo.seed_radius = v as f32; }
+            if let Some(v) = env("REFINE") { c.refine_side = v as u32; }
+            if let Some(v) = env("BAND") { c.refine_band = v as f32; }
+            if let Some(v) = env("REUSE") { c.reuse_models = v != 0.0; }
             Box::new(sim_segment::grabcut::GrabCutSegmenter::new("geo-grabcut", c))
         }
         "geodesic" => Box::new(sim_segment::geodesic::GeodesicSegmenter::default()),
@@ -62,6 +65,10 @@ fn main() {
             if std::env::var("VERBOSE").is_ok() {
                 for p in &r.per_image {
                     println!("  {} noc90={} iou5={:.3} ms={:.1}", p.name, p.noc90, p.ious.get(4).or(p.ious.last()).copied().unwrap_or(0.0), p.ms_per_click);
+                    if std::env::var("VERBOSE").as_deref() == Ok("2") {
+                        let c: Vec<String> = p.ious.iter().map(|v| format!("{v:.3}")).collect();
+                        println!("    {}", c.join(" "));
+                    }
                 }
             }
         }

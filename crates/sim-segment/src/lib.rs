@@ -19,6 +19,7 @@ pub mod geodesic;
 pub mod grabcut;
 pub mod metrics;
 pub mod onnx;
+pub mod refine;
 pub mod superpixel;
 pub mod thin;
 pub mod types;

@@ -48,21 +48,25 @@ impl Image {
     }
     /// 64-bit FNV-1a hash of size + bytes; the key of per-image caches.
     pub fn content_hash(&self) -> u64 {
-        const P: u64 = 0x0100_0000_01b3;
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        h = (h ^ ((self.width as u64) << 32 | self.height as u64)).wrapping_mul(P);
-        // Hash 8 bytes at a time for speed, then the tail.
-        let mut chunks = self.data.chunks_exact(8);
-        for c in &mut chunks {
-            let mut a = [0u8; 8];
-            a.copy_from_slice(c);
-            h = (h ^ u64::from_le_bytes(a)).wrapping_mul(P);
-        }
-        for &b in chunks.remainder() {
-            h = (h ^ b as u64).wrapping_mul(P);
-        }
-        h
+        fnv(self.width, self.height, &self.data)
     }
+}
+
+/// FNV-1a over (size, bytes), 8 bytes at a time for speed, then the tail.
+pub fn fnv(width: u32, height: u32, data: &[u8]) -> u64 {
+    const P: u64 = 0x0100_0000_01b3;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    h = (h ^ ((width as u64) << 32 | height as u64)).wrapping_mul(P);
+    let mut chunks = data.chunks_exact(8);
+    for c in &mut chunks {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(c);
+        h = (h ^ u64::from_le_bytes(a)).wrapping_mul(P);
+    }
+    for &b in chunks.remainder() {
+        h = (h ^ b as u64).wrapping_mul(P);
+    }
+    h
 }
 
 /// An owned binary mask, one byte per pixel, 0 = background, 1 = object.
@@ -120,6 +124,11 @@ impl Mask {
     /// Number of object pixels.
     pub fn area(&self) -> u64 {
         self.data.iter().map(|&v| v as u64).sum()
+    }
+    /// 64-bit FNV-1a hash of size + bytes (keys per-round caches: a round's
+    /// previous mask is the mask the last round returned).
+    pub fn content_hash(&self) -> u64 {
+        fnv(self.width, self.height, &self.data)
     }
     /// The mask as 0/255 bytes (PNG convention of the datasets).
     pub fn to_u8_255(&self) -> Vec<u8> {

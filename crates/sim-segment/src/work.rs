@@ -88,6 +88,25 @@ impl<T> Cache<T> {
     pub fn new(cap: usize) -> Self {
         Self { cap: cap.max(1), items: Mutex::new(Vec::new()) }
     }
+    /// The cached value for `key`, if any (marks it most recently used).
+    pub fn get(&self, key: (u64, u64)) -> Option<Arc<T>> {
+        let mut items = self.items.lock().ok()?;
+        let i = items.iter().position(|(k, _)| *k == key)?;
+        let it = items.remove(i);
+        let v = it.1.clone();
+        items.push(it);
+        Some(v)
+    }
+    /// Insert (or replace) the value for `key`, evicting the least recently used.
+    pub fn insert(&self, key: (u64, u64), value: T) {
+        if let Ok(mut items) = self.items.lock() {
+            items.retain(|(k, _)| *k != key);
+            if items.len() >= self.cap {
+                items.remove(0);
+            }
+            items.push((key, Arc::new(value)));
+        }
+    }
     /// Return the cached value for `key` or compute, insert and return it.
     pub fn get_or<F>(&self, key: (u64, u64), make: F) -> Result<Arc<T>, SegmentError>
     where
