@@ -1,6 +1,7 @@
 //! `sim-demo`: the end-to-end demo, run against a live gateway by `scripts/demo`.
 //! Prints a readable summary and writes a JSON report.
 
+mod localize;
 mod measure;
 
 use std::time::Instant;
@@ -195,7 +196,12 @@ async fn main() -> anyhow::Result<()> {
     let measure_ok = m["area_error_pct"].as_f64().is_some_and(|e| e.abs() < 5.0);
     steps.push(m);
 
-    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
+    // 4. Spatial anchors and localization: SSL on TUM frames, MSL on a rendered panorama.
+    let loc_step = localize::run(ms_channel.clone(), tok, &site.name).await?;
+    let localize_ok = loc_step["ok"] == json!(true);
+    steps.push(loc_step);
+
+    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok && localize_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
     if let Some(dir) = std::path::Path::new(&args.report).parent() {
         std::fs::create_dir_all(dir)?;
     }
