@@ -190,3 +190,40 @@ fn mask_from_255_and_hash_stable() {
     let (b, _) = disk_scene();
     assert_eq!(a.content_hash(), b.content_hash());
 }
+
+/// A 640x480 version of the disk scene (radius 140), so that the 256 px working
+/// copy loses boundary precision that refinement can recover.
+fn big_disk_scene() -> (Image, Mask) {
+    let (w, h) = (640u32, 480u32);
+    let (small, _) = disk_scene();
+    let mut img = Vec::with_capacity((w * h * 3) as usize);
+    let mut gt = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let inside = (x as f32 - 340.0).powi(2) + (y as f32 - 240.0).powi(2) <= 140.0f32.powi(2);
+            let [b, g, r] = small.px((x / 2) as usize, (y / 2) as usize);
+            let (b, g, r) = if inside { (40, 40, r.max(180)) } else if r > 150 { (90, 140, 90) } else { (b, g, r) };
+            img.extend([b, g, r]);
+            gt.push(u8::from(inside));
+        }
+    }
+    (Image::from_bgr(w, h, img).expect("image"), Mask::from_bytes(w, h, gt).expect("mask"))
+}
+
+#[test]
+fn band_refinement_and_model_reuse_keep_or_improve_the_boundary() {
+    use sim_segment::grabcut::GrabCutConfig;
+    let (img, gt) = big_disk_scene();
+    let run = |cfg: GrabCutConfig| {
+        let seg = GrabCutSegmenter::new("t", cfg);
+        let cfg = EvalConfig { max_clicks: 3, stop_iou: 1.1, ..EvalConfig::default() };
+        let r = eval_image("big-disk", &img, &gt, &seg, &cfg).expect("eval");
+        (*r.ious.last().expect("clicks"), *r.bfs.last().expect("clicks"))
+    };
+    let coarse = run(GrabCutConfig { reuse_models: false, ..GrabCutConfig::default() });
+    let reused = run(GrabCutConfig::default());
+    let refined = run(GrabCutConfig { refine_side: 640, ..GrabCutConfig::default() });
+    assert!(coarse.0 > 0.95 && reused.0 > 0.95, "coarse {coarse:?} reused {reused:?}");
+    // Full-resolution band refinement snaps the boundary to the disk's edge.
+    assert!(refined.0 >= coarse.0 - 0.002 && refined.1 > 0.9, "refined {refined:?} vs coarse {coarse:?}");
+}

@@ -17,9 +17,24 @@ pub enum Error {
     /// The measurement itself failed (no coverage, degenerate hits, bad mask).
     #[error(transparent)]
     Measure(#[from] MeasureError),
-    /// `surface = map`: stored site meshes are not loadable here yet.
-    #[error("measuring against stored site maps needs a mesh asset loader; send the mesh in the request")]
-    MapSurface,
+    /// `surface = map`: the map has no PLY mesh asset.
+    #[error("map {map} has no mesh asset (upload a PLY with media type application/vnd.ply); its assets: [{}]", assets.join(", "))]
+    MapNoMesh { map: String, assets: Vec<String> },
+    /// `surface = map`: the mesh asset cannot be parsed as a surface.
+    #[error("mesh asset {asset} is unusable: {error}")]
+    MapMesh { asset: String, error: crate::measure::ply::PlyError },
+    /// `surface = map`: the downloaded bytes do not hash to the stored SHA-256.
+    #[error("mesh asset {asset}: downloaded bytes hash to {actual}, the store recorded {expected}")]
+    MapMeshChecksum { asset: String, expected: String, actual: String },
+    /// `surface = map`: the mesh asset exceeds the configured size limit.
+    #[error("mesh asset {asset} exceeds the limit of {max_bytes} bytes")]
+    MapMeshTooLarge { asset: String, max_bytes: u64 },
+    /// `surface = map`: the camera pose is not in the map's frame.
+    #[error("camera_pose.to_frame: {pose_frame:?} is not the frame {map_frame:?} of map {map}")]
+    MapFrame { map: String, map_frame: String, pose_frame: String },
+    /// A bug or a failed worker task.
+    #[error("internal: {0}")]
+    Internal(String),
     /// The map store URL in the configuration is not a valid URI.
     #[error("map store URL {url:?} is invalid: {message}")]
     MapStoreUrl { url: String, message: String },
@@ -60,7 +75,11 @@ impl From<Error> for Status {
             }
             Error::Measure(m @ MeasureError::Mask(_)) => Status::invalid_argument(m.to_string()),
             Error::Measure(m @ MeasureError::MaskTooLarge { .. }) => Status::resource_exhausted(m.to_string()),
-            e @ Error::MapSurface => Status::failed_precondition(e.to_string()),
+            e @ (Error::MapNoMesh { .. } | Error::MapMesh { .. }) => Status::failed_precondition(e.to_string()),
+            e @ Error::MapMeshChecksum { .. } => Status::data_loss(e.to_string()),
+            e @ Error::MapMeshTooLarge { .. } => Status::resource_exhausted(e.to_string()),
+            e @ Error::MapFrame { .. } => Status::invalid_argument(e.to_string()),
+            e @ Error::Internal(_) => Status::internal(e.to_string()),
             e @ Error::MapStoreUrl { .. } => Status::internal(e.to_string()),
             // The store's own status (PERMISSION_DENIED, NOT_FOUND, UNAVAILABLE, ...)
             // is what the caller needs to see; only the message is prefixed.
@@ -98,8 +117,12 @@ mod tests {
         assert_eq!(s.code(), tonic::Code::FailedPrecondition);
         let s: Status = Error::Measure(MeasureError::Mask("x".into())).into();
         assert_eq!(s.code(), tonic::Code::InvalidArgument);
-        let s: Status = Error::MapSurface.into();
+        let s: Status = Error::MapNoMesh { map: "sites/s/maps/m".into(), assets: vec![] }.into();
         assert_eq!(s.code(), tonic::Code::FailedPrecondition);
+        assert!(s.message().contains("has no mesh asset"), "{}", s.message());
+        let s: Status = Error::MapMesh { asset: "a".into(), error: crate::measure::ply::PlyError::NotPly }.into();
+        assert_eq!(s.code(), tonic::Code::FailedPrecondition);
+        assert!(s.message().contains("not a PLY file"), "{}", s.message());
         let s: Status = Error::Store(Status::permission_denied("no")).into();
         assert_eq!(s.code(), tonic::Code::PermissionDenied);
     }

@@ -2,11 +2,14 @@
 //! interactive segmentation and ray-cast measurement of defect boundaries.
 //!
 //! Requests are fully validated here ([`validate`]). `Measure` ray casts the
-//! boundary onto the request's mesh ([`measure`], Algorithm 1, Eq. 3.1-3.5) and
-//! optionally stores the result as an annotation ([`store`]); `Segment` runs a
-//! seeded backend of `sim-segment` on the blocking pool ([`segment`]).
+//! boundary onto the request's mesh or a site map's PLY mesh asset from the
+//! map store ([`map_surface`], loaded once per asset with its BVH) ([`measure`],
+//! Algorithm 1, Eq. 3.1-3.5) and optionally stores the result as an annotation
+//! ([`store`]); `Segment` runs a seeded backend of `sim-segment` on the blocking
+//! pool ([`segment`]), keeping decoded images for the next rounds.
 
 pub mod error;
+pub mod map_surface;
 pub mod measure;
 pub mod proto_conv;
 pub mod segment;
@@ -21,6 +24,9 @@ use sim_kit::server::SimServer;
 use sim_proto::v1::segmentation_service_server::SegmentationServiceServer;
 
 pub use error::Error;
+/// The segmentation library this service runs, re-exported for clients of the
+/// service crate (the demo's click simulation and metrics).
+pub use sim_segment;
 
 /// Environment variable: backend used when a `SegmentRequest` names none
 /// (`default`, `grabcut`, `geo-grabcut`, `geo-grabcut-accurate`, `geodesic`,
@@ -29,6 +35,8 @@ pub const BACKEND_ENV: &str = "SIM_SEGMENTATION_BACKEND";
 /// Environment variable: path of an ONNX model JSON manifest (see
 /// `sim_segment::onnx::Manifest`); enables the `onnx` backend, loaded on first use.
 pub const MODEL_MANIFEST_ENV: &str = "SIM_SEGMENTATION_MODEL_MANIFEST";
+/// Environment variable: largest site-map mesh asset `Measure` downloads, bytes.
+pub const MAX_MESH_BYTES_ENV: &str = "SIM_SEGMENTATION_MAX_MESH_BYTES";
 
 /// Segmentation service configuration.
 #[derive(Debug, Clone, Parser)]
@@ -56,6 +64,10 @@ pub struct Config {
     /// ONNX model manifest (JSON); enables the `onnx` backend.
     #[arg(long, env = MODEL_MANIFEST_ENV)]
     pub model_manifest: Option<std::path::PathBuf>,
+
+    /// Largest site-map mesh asset (PLY) that `Measure` with `surface = map` loads, bytes.
+    #[arg(long, env = MAX_MESH_BYTES_ENV, default_value_t = 256 * 1024 * 1024)]
+    pub max_mesh_bytes: u64,
 }
 
 impl Default for Config {

@@ -9,6 +9,9 @@ use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_server::SegmentationService;
 use tonic::{Request, Response, Status};
 
+use sim_geometry::bvh::Bvh;
+
+use crate::map_surface::MapSurfaces;
 use crate::measure::crack::{CrackMeasurement, decode_mask, measure_crack};
 use crate::measure::{AreaMeasurement, BvhCache, PosedCamera, measure_area};
 use crate::store::MapStore;
@@ -17,6 +20,10 @@ use crate::{Config, Error, proto_conv, validate};
 
 /// BVHs kept for meshes that are sent again (a headset resends its spatial mesh).
 const BVH_CACHE_ENTRIES: usize = 4;
+/// Decoded images kept for the next rounds of interactive sessions.
+const DECODED_IMAGE_ENTRIES: usize = 8;
+/// Site-map meshes kept loaded (with their BVHs).
+const MAP_SURFACE_ENTRIES: usize = 4;
 
 /// The segmentation service.
 #[derive(Debug, Clone)]
@@ -25,8 +32,10 @@ pub struct Segmentation {
     max_bytes: usize,
     max_image_pixels: u64,
     bvh_cache: Arc<BvhCache>,
+    map_surfaces: Arc<MapSurfaces>,
     store: MapStore,
     backends: Arc<Backends>,
+    images: Arc<segment::DecodedImages>,
 }
 
 impl Segmentation {
@@ -37,8 +46,10 @@ impl Segmentation {
             max_bytes,
             max_image_pixels: config.max_image_pixels,
             bvh_cache: Arc::new(BvhCache::new(BVH_CACHE_ENTRIES)),
+            map_surfaces: Arc::new(MapSurfaces::new(MAP_SURFACE_ENTRIES, config.max_mesh_bytes)),
             store: MapStore::connect_lazy(&config.map_store_url, max_bytes),
             backends: Arc::new(Backends::new(&config.backend, config.model_manifest.clone())),
+            images: Arc::new(segment::DecodedImages::new(DECODED_IMAGE_ENTRIES)),
         }
     }
 }
@@ -50,8 +61,15 @@ struct Measured {
     frame: String,
 }
 
+/// A site map's surface loaded before the CPU part runs.
+struct Loaded {
+    map: String,
+    frame: String,
+    bvh: Arc<Bvh>,
+}
+
 /// The CPU part of `Measure` (runs on the blocking pool).
-fn compute(cache: &BvhCache, r: &pb::MeasureRequest, max_bytes: usize, max_pixels: u64) -> Result<Measured, Error> {
+fn compute(cache: &BvhCache, r: &pb::MeasureRequest, loaded: Option<Loaded>, max_bytes: usize, max_pixels: u64) -> Result<Measured, Error> {
     let intrinsics = convert::pinhole("camera", r.camera.as_ref())?;
     let pose = convert::rigid("camera_pose", r.camera_pose.as_ref())?;
     let kind = convert::enum_value::<pb::MeasureKind>("kind", r.kind, true)?;
@@ -64,15 +82,23 @@ fn compute(cache: &BvhCache, r: &pb::MeasureRequest, max_bytes: usize, max_pixel
     } else {
         None
     };
-    let mesh = match &r.surface {
-        Some(pb::measure_request::Surface::Mesh(m)) => proto_conv::mesh(m, &pose.to_frame)?,
-        Some(pb::measure_request::Surface::Map(_)) => return Err(Error::MapSurface),
-        None => return Err(InvalidRequest::Other("surface: give a mesh or a map".into()).into()),
+    let bvh = match (&r.surface, loaded) {
+        (Some(pb::measure_request::Surface::Mesh(m)), _) => {
+            let (bvh, cached) = cache.get_or_build(proto_conv::mesh(m, &pose.to_frame)?);
+            tracing::debug!(cached, triangles = bvh.mesh().len(), "surface BVH");
+            bvh
+        }
+        (Some(pb::measure_request::Surface::Map(_)), Some(l)) => {
+            if pose.to_frame != l.frame {
+                return Err(Error::MapFrame { map: l.map, map_frame: l.frame, pose_frame: pose.to_frame });
+            }
+            l.bvh
+        }
+        (Some(pb::measure_request::Surface::Map(_)), None) => return Err(Error::Internal("map surface not loaded".into())),
+        (None, _) => return Err(InvalidRequest::Other("surface: give a mesh or a map".into()).into()),
     };
     let camera = proto_conv::camera(&intrinsics);
     let cam = PosedCamera::new(camera, pose.iso);
-    let (bvh, cached) = cache.get_or_build(mesh);
-    tracing::debug!(cached, triangles = bvh.mesh().len(), "surface BVH");
     let exterior = r.boundary.as_ref().map(proto_conv::ring2).unwrap_or_default();
     let holes: Vec<_> = r.holes.iter().map(proto_conv::ring2).collect();
     let area = measure_area(&bvh, &cam, &exterior, &holes)?;
@@ -93,9 +119,9 @@ impl SegmentationService for Segmentation {
         self.verifier.principal(&req)?;
         validate::segment(req.get_ref(), self.max_bytes)?;
         let r = req.into_inner();
-        let (backends, max_pixels) = (self.backends.clone(), self.max_image_pixels);
+        let (backends, images, max_pixels) = (self.backends.clone(), self.images.clone(), self.max_image_pixels);
         let span = tracing::Span::current();
-        let resp = tokio::task::spawn_blocking(move || span.in_scope(|| segment::compute(&backends, &r, max_pixels)))
+        let resp = tokio::task::spawn_blocking(move || span.in_scope(|| segment::compute(&backends, &images, &r, max_pixels)))
             .await
             .map_err(|e| Status::internal(format!("segmentation task failed: {e}")))??;
         tracing::info!(
@@ -116,9 +142,17 @@ impl SegmentationService for Segmentation {
         }
         let metadata = req.metadata().clone();
         let r = Arc::new(req.into_inner());
+        let loaded = match &r.surface {
+            Some(pb::measure_request::Surface::Map(name)) => {
+                let s = self.map_surfaces.load(&self.store, &metadata, name).await?;
+                tracing::debug!(asset = %s.asset, cached = s.cached, triangles = s.bvh.mesh().len(), "map surface");
+                Some(Loaded { map: name.clone(), frame: s.frame, bvh: s.bvh })
+            }
+            _ => None,
+        };
         let (cache, job, max_bytes, max_pixels) = (self.bvh_cache.clone(), r.clone(), self.max_bytes, self.max_image_pixels);
         let span = tracing::Span::current();
-        let measured = tokio::task::spawn_blocking(move || span.in_scope(|| compute(&cache, &job, max_bytes, max_pixels)))
+        let measured = tokio::task::spawn_blocking(move || span.in_scope(|| compute(&cache, &job, loaded, max_bytes, max_pixels)))
             .await
             .map_err(|e| Status::internal(format!("measurement task failed: {e}")))??;
         tracing::info!(

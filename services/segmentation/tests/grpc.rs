@@ -187,12 +187,13 @@ async fn typed_errors_over_grpc() {
     let e = c.measure(r).await.expect_err("all miss");
     assert_eq!(e.code(), Code::FailedPrecondition);
     assert!(e.message().contains("the surface does not cover the boundary"), "{}", e.message());
-    // A stored map: no mesh loader yet.
+    // A stored map, but this fake store cannot serve GetMap: its status passes
+    // through, prefixed (the real store is exercised in tests/tests/measure_map.rs).
     let mut r = request();
     r.surface = Some(pb::measure_request::Surface::Map("sites/s1/maps/m1".into()));
     let e = c.measure(r).await.expect_err("map");
-    assert_eq!(e.code(), Code::FailedPrecondition);
-    assert!(e.message().contains("mesh asset loader"));
+    assert_eq!(e.code(), Code::Unimplemented);
+    assert!(e.message().starts_with("map store: "), "{}", e.message());
     // Another site's map: PERMISSION_DENIED before anything else.
     let mut r = request();
     r.surface = Some(pb::measure_request::Surface::Map("sites/s2/maps/m1".into()));

@@ -18,6 +18,7 @@
 //! Cracks ([`crack`]) add a centreline length and widths from a mask.
 
 pub mod crack;
+pub mod ply;
 pub mod raycast;
 pub mod skeleton;
 

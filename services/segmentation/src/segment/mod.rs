@@ -11,7 +11,9 @@ pub mod seeds;
 use sim_kit::convert;
 use sim_proto::v1 as pb;
 use sim_segment::boundary::{Region, extract_regions};
-use sim_segment::{Mode, SegmentInput};
+use std::sync::{Arc, Mutex};
+
+use sim_segment::{Image, Mode, SegmentInput};
 
 pub use backends::Backends;
 
@@ -39,15 +41,59 @@ fn mode(r: &pb::SegmentRequest) -> Result<Mode, Error> {
     })
 }
 
+/// Decoded images of recent requests. An interactive session sends the same
+/// image every round; decoding a 640x480 PNG costs several milliseconds, so the
+/// decoded pixels are kept keyed by a hash of the encoded bytes, and a hit is
+/// confirmed by comparing the bytes themselves (a hash collision can never
+/// hand one caller another caller's image).
+#[derive(Debug)]
+pub struct DecodedImages {
+    capacity: usize,
+    /// Most recently used last: (hash, encoded bytes, decoded image).
+    entries: Mutex<Vec<(u64, Arc<Vec<u8>>, Arc<Image>)>>,
+}
+
+impl DecodedImages {
+    /// At most `capacity` images (0 disables the cache).
+    pub fn new(capacity: usize) -> Self {
+        Self { capacity, entries: Mutex::new(Vec::new()) }
+    }
+
+    /// The decoded image of `msg` (decoded on a miss); `(image, was_cached)`.
+    pub fn decode(&self, msg: &pb::EncodedImage, max_pixels: u64) -> Result<(Arc<Image>, bool), Error> {
+        if self.capacity == 0 {
+            return Ok((Arc::new(codec::decode_image("image", msg, max_pixels)?), false));
+        }
+        let key = sim_segment::types::fnv(msg.encoding as u32, 0, &msg.data) ^ msg.data.len() as u64;
+        {
+            let mut e = self.entries.lock().unwrap_or_else(|p| p.into_inner());
+            if let Some(i) = e.iter().position(|(k, bytes, img)| *k == key && **bytes == msg.data && u64::from(img.width()) * u64::from(img.height()) <= max_pixels) {
+                let entry = e.remove(i);
+                let img = entry.2.clone();
+                e.push(entry);
+                return Ok((img, true));
+            }
+        }
+        let img = Arc::new(codec::decode_image("image", msg, max_pixels)?);
+        let mut e = self.entries.lock().unwrap_or_else(|p| p.into_inner());
+        if e.len() >= self.capacity {
+            e.remove(0);
+        }
+        e.push((key, Arc::new(msg.data.clone()), img.clone()));
+        Ok((img, false))
+    }
+}
+
 /// One `Segment` call on an already validated request; `max_pixels` caps the
 /// decoded image.
-pub fn compute(backends: &Backends, r: &pb::SegmentRequest, max_pixels: u64) -> Result<pb::SegmentResponse, Error> {
+pub fn compute(backends: &Backends, images: &DecodedImages, r: &pb::SegmentRequest, max_pixels: u64) -> Result<pb::SegmentResponse, Error> {
     let mode = mode(r)?;
     let seg = backends.select(&r.backend, mode)?;
     let image_msg = r.image.as_ref().ok_or_else(|| Error::from(convert::ConvertError::Missing { field: "image".into() }))?;
     let (image, prev) = {
-        let _s = tracing::info_span!("segmentation.segment.decode").entered();
-        let image = codec::decode_image("image", image_msg, max_pixels)?;
+        let s = tracing::info_span!("segmentation.segment.decode", cached = tracing::field::Empty).entered();
+        let (image, cached) = images.decode(image_msg, max_pixels)?;
+        s.record("cached", cached);
         let prev = r.previous_mask.as_ref().map(|m| codec::decode_mask("previous_mask", m, image.width(), image.height())).transpose()?;
         (image, prev)
     };
