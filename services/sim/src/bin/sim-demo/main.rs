@@ -3,6 +3,7 @@
 
 mod localize;
 mod measure;
+mod segment;
 
 use std::time::Instant;
 
@@ -191,6 +192,11 @@ async fn main() -> anyhow::Result<()> {
         "radius_query_hits": near.annotations.len(),
     }));
 
+    // 3a. Interactive segmentation of a GrabCut image, click by click.
+    let seg_step = segment::run(ms_channel.clone(), tok).await?;
+    let segment_ok = seg_step["ok"] == json!(true);
+    steps.push(seg_step);
+
     // 3. Segment and measure a rendered spalling region of known area.
     let m = measure::run(ms_channel.clone(), tok, &inspection.name).await?;
     let measure_ok = m["area_error_pct"].as_f64().is_some_and(|e| e.abs() < 5.0);
@@ -201,7 +207,7 @@ async fn main() -> anyhow::Result<()> {
     let localize_ok = loc_step["ok"] == json!(true);
     steps.push(loc_step);
 
-    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok && localize_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
+    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok && localize_ok && segment_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
     if let Some(dir) = std::path::Path::new(&args.report).parent() {
         std::fs::create_dir_all(dir)?;
     }
