@@ -4,6 +4,7 @@
 mod localize;
 mod measure;
 mod segment;
+mod session;
 
 use std::time::Instant;
 
@@ -207,7 +208,12 @@ async fn main() -> anyhow::Result<()> {
     let localize_ok = loc_step["ok"] == json!(true);
     steps.push(loc_step);
 
-    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok && localize_ok && segment_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
+    // 5. Live session: two MR users, one VR user and a robot in one shared frame.
+    let ses_step = session::run(ms_channel.clone(), tok, &site.name, &map.name, &inspection.name).await?;
+    let session_ok = ses_step["ok"] == json!(true);
+    steps.push(ses_step);
+
+    let report = json!({ "ok": back == annotation && !near.annotations.is_empty() && measure_ok && localize_ok && segment_ok && session_ok, "elapsed_s": t0.elapsed().as_secs_f64(), "steps": steps });
     if let Some(dir) = std::path::Path::new(&args.report).parent() {
         std::fs::create_dir_all(dir)?;
     }
