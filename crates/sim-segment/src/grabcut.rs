@@ -13,8 +13,13 @@
 //! that produced a round's mask are cached under (image hash, mask hash). The next round of
 //! the session sends that mask back as its previous mask, so its GrabCut starts from those
 //! models (`GC_EVAL`: re-assign components, re-learn, cut) instead of a fresh k-means
-//! initialisation — one more EM step across rounds rather than a restart. Measured on the
-//! 20 GrabCut images (library path, one core): 57 -> 40 ms per click, NoC@90 4.05 -> 3.95.
+//! initialisation — one more EM step across rounds rather than a restart.
+//!
+//! Measured on the 20 GrabCut images (library path, one core, OpenCV RNG seeded per call,
+//! load 1.5-2.5): no reuse, no refinement NoC@90 4.10 at 43.8 ms/click; + model reuse 3.95 at
+//! 34.0 ms; + band refinement at 480 px (band 1.5 coarse px) 3.75 at 58.5 ms (the default).
+//! Refinement side and band were chosen among 400/480/640 px and 1/1.5/2/3 coarse px on the
+//! full set, then checked on its even/odd halves (both improve: 3.20 -> 3.00, 4.70 -> 4.50).
 
 use opencv::core::{self, Mat, Rect, Scalar};
 use opencv::imgproc;
@@ -32,6 +37,9 @@ const BGD: u8 = imgproc::GC_BGD as u8;
 const FGD: u8 = imgproc::GC_FGD as u8;
 const PR_BGD: u8 = imgproc::GC_PR_BGD as u8;
 const PR_FGD: u8 = imgproc::GC_PR_FGD as u8;
+
+/// Seed of OpenCV's RNG before each GrabCut (k-means++ initialisation), for reproducible masks.
+const GRABCUT_RNG_SEED: i32 = 0x5EED;
 
 /// How the probable-foreground region is initialised.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,8 +87,8 @@ impl Default for GrabCutConfig {
             box_margin: 0.25,
             crop_margin: 0.15,
             geo: GeodesicConfig { work_side: 256, ..GeodesicConfig::default() },
-            refine_side: 0,
-            refine_band: 2.0,
+            refine_side: 480,
+            refine_band: 1.5,
             reuse_models: true,
         }
     }
@@ -106,16 +114,17 @@ impl GrabCutSegmenter {
     }
     /// Plain seeded GrabCut (box init), the baseline.
     pub fn plain() -> Self {
-        Self::new("grabcut", GrabCutConfig { init: Init::Box, reuse_models: false, ..GrabCutConfig::default() })
+        Self::new("grabcut", GrabCutConfig { init: Init::Box, reuse_models: false, refine_side: 0, ..GrabCutConfig::default() })
     }
-    /// Geodesic initialisation + GrabCut refinement (the default: fast setting, 256 px, 1 iteration,
-    /// colour models carried over between the rounds of a session).
+    /// Geodesic initialisation + GrabCut refinement (the default: 256 px, 1 iteration, colour
+    /// models carried over between the rounds of a session, boundary band re-solved at 480 px).
     pub fn hybrid() -> Self {
         Self::new("geo-grabcut", GrabCutConfig::default())
     }
-    /// Geodesic init + GrabCut at 320 px with 3 iterations and a wider crop: more accurate, ~4x slower.
+    /// Geodesic init + GrabCut at 320 px with 3 iterations and a wider crop (no band refinement).
     pub fn hybrid_accurate() -> Self {
         let cfg = GrabCutConfig {
+            refine_side: 0,
             work_side: 320,
             iterations: 3,
             crop_margin: 0.3,
@@ -279,6 +288,10 @@ fn coarse_cut(wi: &WorkImage, lab: &[u8], init_fg: &[u8], margin: f32, iteration
             }
             None => (Mat::default(), Mat::default(), imgproc::GC_INIT_WITH_MASK),
         };
+        // OpenCV's k-means initialisation draws from the thread's global RNG, whose state
+        // depends on every earlier call on that thread: seed it so the same request
+        // always gives the same mask, whatever ran before.
+        core::set_rng_seed(GRABCUT_RNG_SEED)?;
         imgproc::grab_cut(&img, &mut m, rc, &mut bgm, &mut fgm, iterations, mode)?;
         models = Models::from_mats(&bgm, &fgm)?;
     }

@@ -220,8 +220,8 @@ fn band_refinement_and_model_reuse_keep_or_improve_the_boundary() {
         let r = eval_image("big-disk", &img, &gt, &seg, &cfg).expect("eval");
         (*r.ious.last().expect("clicks"), *r.bfs.last().expect("clicks"))
     };
-    let coarse = run(GrabCutConfig { reuse_models: false, ..GrabCutConfig::default() });
-    let reused = run(GrabCutConfig::default());
+    let coarse = run(GrabCutConfig { reuse_models: false, refine_side: 0, ..GrabCutConfig::default() });
+    let reused = run(GrabCutConfig { refine_side: 0, ..GrabCutConfig::default() });
     let refined = run(GrabCutConfig { refine_side: 640, ..GrabCutConfig::default() });
     assert!(coarse.0 > 0.95 && reused.0 > 0.95, "coarse {coarse:?} reused {reused:?}");
     // Full-resolution band refinement snaps the boundary to the disk's edge.
