@@ -40,6 +40,10 @@ pub struct Args {
     /// Seconds between two annotations of one participant.
     #[arg(long, default_value_t = 2.0)]
     pub annotation_every: f64,
+    /// Every sender ticks at the same instant (the worst case) instead of at
+    /// phases spread uniformly over one period, as independent devices do.
+    #[arg(long)]
+    pub phase_locked: bool,
     /// Seconds to keep receiving after the senders stop.
     #[arg(long, default_value_t = 2.0)]
     pub drain: f64,
@@ -115,7 +119,9 @@ fn req(m: In) -> pb::JoinRequest {
 
 /// Sends poses at `hz` and an annotation every `every` seconds until `w.stop`.
 async fn send_loop(tx: mpsc::Sender<pb::JoinRequest>, who: Who, n: usize, args: Args, w: Window, sent: Arc<Sent>, slot: usize) {
-    let mut tick = tokio::time::interval_at(w.start.into(), Duration::from_secs_f64(1.0 / args.hz.max(0.001)));
+    let period = Duration::from_secs_f64(1.0 / args.hz.max(0.001));
+    let phase = if args.phase_locked { Duration::ZERO } else { period.mul_f64(who.index as f64 / n as f64) };
+    let mut tick = tokio::time::interval_at((w.start + phase).into(), period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let every = Duration::from_secs_f64(args.annotation_every.max(0.01));
     // Stagger the first annotation over one period so they do not arrive in bursts.
@@ -419,6 +425,7 @@ fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64, stats: 
         "participants": n,
         "sessions": args.sessions,
         "hz": args.hz,
+        "phase_locked": args.phase_locked,
         "seconds": args.seconds,
         "poses_sent": poses_sent,
         "poses_sent_per_s": poses_sent as f64 / args.seconds,

@@ -20,7 +20,7 @@ use crate::session::{Member, Session};
 use crate::{ops, validate, Error};
 
 /// A participant that has joined.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Joined {
     pub session: Arc<Session>,
     pub participant: pb::Participant,
@@ -49,7 +49,16 @@ pub struct Connection {
     /// Realignment requests from the session (superseded alignments).
     realign_tx: mpsc::Sender<String>,
     realign_rx: Option<mpsc::Receiver<String>>,
+    /// Annotation and robot operations, run in order by the connection's
+    /// operation worker so that a map store round trip never holds back the
+    /// participant's poses.
+    ops_tx: Option<mpsc::Sender<(In, Joined)>>,
 }
+
+/// Operations of one participant waiting for the map store; a participant
+/// that sends faster than the store answers is slowed down (its stream is
+/// not read) instead of queueing without bound.
+const OPS_QUEUE: usize = 64;
 
 /// Realignments queued for one connection (they are rare: loop closures).
 const REALIGN_QUEUE: usize = 8;
@@ -58,7 +67,32 @@ impl Connection {
     pub fn new(hub: Arc<Hub>, principal: Principal, outbox: Arc<Outbox>) -> Self {
         let conn = hub.conn_id();
         let (realign_tx, realign_rx) = mpsc::channel(REALIGN_QUEUE);
-        Self { hub, principal, outbox, conn, joined: None, realign_tx, realign_rx: Some(realign_rx) }
+        Self { hub, principal, outbox, conn, joined: None, realign_tx, realign_rx: Some(realign_rx), ops_tx: None }
+    }
+
+    /// Starts the worker that runs this participant's operations in order.
+    fn spawn_ops_worker(&mut self) -> tokio::task::JoinHandle<()> {
+        let (tx, mut rx) = mpsc::channel::<(In, Joined)>(OPS_QUEUE);
+        self.ops_tx = Some(tx);
+        let (hub, principal, outbox) = (self.hub.clone(), self.principal.clone(), self.outbox.clone());
+        tokio::spawn(
+            async move {
+                while let Some((msg, j)) = rx.recv().await {
+                    let cx = ops::Ctx { hub: &hub, principal: &principal, outbox: &outbox };
+                    let (op_id, res) = match msg {
+                        In::Annotation(op) => (op.operation_id.clone(), ops::annotation(&cx, &j, op).await),
+                        In::RobotTarget(t) => (t.target_id.clone(), ops::robot_target(&cx, &j, t).await),
+                        In::RobotStatus(s) => (s.target_id.clone(), ops::robot_status(&cx, &j, s).await),
+                        _ => continue,
+                    };
+                    if let Err(e) = res {
+                        tracing::debug!(error = %e, "operation refused");
+                        outbox.error(e, &op_id);
+                    }
+                }
+            }
+            .in_current_span(),
+        )
     }
 
     /// Serves the stream until the client ends it, it is refused or replaced.
@@ -66,6 +100,7 @@ impl Connection {
         let span = tracing::info_span!("session.connection.run", conn = self.conn, subject = %self.principal.subject);
         let mut realign_rx = self.realign_rx.take().unwrap_or_else(|| mpsc::channel(1).1);
         async {
+            let worker = self.spawn_ops_worker();
             while !self.outbox.is_closed() {
                 let msg = tokio::select! {
                     msg = inbound.message() => msg,
@@ -91,6 +126,10 @@ impl Connection {
                     }
                 }
             }
+            // Operations already read are finished (stored, acknowledged,
+            // announced) before the participant leaves.
+            self.ops_tx = None;
+            let _ = worker.await;
             self.leave().await;
             self.outbox.close(None);
         }
@@ -115,7 +154,7 @@ impl Connection {
             In::Hello(_) => return Ok(()),
             In::Pose(p) => (String::new(), self.pose(p).await),
             In::Alignment(name) => (String::new(), self.realign(&name).await),
-            other => self.operation(other).await,
+            other => return self.operation(other).await,
         };
         if let Err(e) = res {
             tracing::debug!(error = %e, "message refused");
@@ -124,16 +163,14 @@ impl Connection {
         Ok(())
     }
 
-    /// Annotation operations and robot messages; returns the operation id.
-    async fn operation(&self, msg: In) -> (String, Result<(), Error>) {
-        let Some(j) = self.joined.as_ref() else { return (String::new(), Err(Error::invalid("not joined"))) };
-        let cx = ops::Ctx { hub: &self.hub, principal: &self.principal, outbox: &self.outbox };
-        match msg {
-            In::Annotation(op) => (op.operation_id.clone(), ops::annotation(&cx, j, op).await),
-            In::RobotTarget(t) => (t.target_id.clone(), ops::robot_target(&cx, j, t).await),
-            In::RobotStatus(s) => (s.target_id.clone(), ops::robot_status(&cx, j, s).await),
-            _ => (String::new(), Ok(())),
+    /// Hands an annotation or robot message, with the participant as it is
+    /// now (its frame), to the operation worker.
+    async fn operation(&self, msg: In) -> Result<(), Status> {
+        let (Some(j), Some(tx)) = (self.joined.as_ref(), self.ops_tx.as_ref()) else { return Ok(()) };
+        if tx.send((msg, j.clone())).await.is_err() {
+            return Err(Status::internal("the operation worker stopped"));
         }
+        Ok(())
     }
 
     async fn hello(&mut self, h: pb::Hello) -> Result<(), Status> {
