@@ -192,11 +192,18 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
     assert_eq!((sup.old_alignment.as_str(), sup.new_alignment.as_str()), (r.alignment_name.as_str(), new_name.as_str()));
     mr.until("snapshot in the new frame", |m| matches!(m, Out::Snapshot(s) if s.aligned).then_some(())).await;
     vr.until("mr-1 realigned", |m| matches!(m, Out::AlignmentChanged(a) if a.participant_id == "mr-1").then_some(())).await;
+    // Poses are a latest-wins stream: mr-1 keeps sending, as a headset does.
     let head = Isometry3::translation(0.0, 0.0, 1.7);
-    mr.tx
-        .send(pb::JoinRequest { message: Some(In::Pose(pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q", &head)), ..Default::default() })) })
-        .await
-        .unwrap();
+    let sample = pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q", &head)), ..Default::default() };
+    let tx = mr.tx.clone();
+    let sender = tokio::spawn(async move {
+        for _ in 0..200 {
+            if tx.send(pb::JoinRequest { message: Some(In::Pose(sample.clone())) }).await.is_err() {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
     let seen = vr
         .until("mr-1 head", |m| match m {
             Out::Poses(b) => b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head),
@@ -204,5 +211,6 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
         })
         .await;
     assert!((iso_of(&seen).translation.vector - (t_new * head).translation.vector).norm() < 1e-9);
+    sender.abort();
     sb.stop().await;
 }

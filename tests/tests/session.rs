@@ -417,15 +417,29 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
     let p_new = iso_of(snap.panoramas.iter().find(|p| p.name == pano.name).unwrap().pose.as_ref().unwrap());
     assert!(close(&(t1_new * p_new), &pano_pose), "after the recompute mr-1 sees the panorama through the new alignment");
     vr.until("mr-1 realigned", |m| matches!(m, Out::AlignmentChanged(a) if a.participant_id == "mr-1").then_some(())).await;
-    // mr-1's head now maps into m_r with the new alignment.
+    // mr-1's head now maps into m_r with the new alignment. Poses are a
+    // latest-wins stream (a headset sends one every frame), so mr-1 keeps
+    // sending until vr-1 has one.
     let head = iso([0.1, 1.6, 0.0], [0.0, 1.0, 0.0], 0.2);
-    mr1.send(In::Pose(pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q1", &head)), ..Default::default() })).await;
+    let sample = pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q1", &head)), ..Default::default() };
+    let sender = {
+        let tx = mr1.tx.clone();
+        tokio::spawn(async move {
+            for _ in 0..100 {
+                if tx.send(pb::JoinRequest { message: Some(In::Pose(sample.clone())) }).await.is_err() {
+                    return;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        })
+    };
     let seen = vr
         .until("mr-1 pose at vr", |m| match m {
             Out::Poses(b) => b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head),
             _ => None,
         })
         .await;
+    sender.abort();
     assert!(close(&iso_of(&seen), &(t1_new * head)), "vr must see mr-1 through the recomputed alignment");
 
     // Bad input: unknown panorama, another site's names.
