@@ -61,6 +61,10 @@ impl Sandbox {
             BOOTSTRAP.into(),
             "--log".into(),
             "warn".into(),
+            // Each sandbox is its own deployment: sessions must not meet other
+            // tests' (or earlier runs') sessions of the same ids on a shared
+            // JetStream, so the stack uses the in-process bus.
+            "--nats-url=".into(),
         ];
         argv.extend(flags.iter().map(|s| s.to_string()));
         let config = sim::Config::parse_from(argv);

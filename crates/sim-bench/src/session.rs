@@ -310,6 +310,8 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         "sim", "--listen", "127.0.0.1:0", "--database-url", &db_url, "--database-max-connections", "16",
         "--object-store", &objects_dir, "--bootstrap-token", &boot, "--log", "error",
         "--concurrency-limit", "8192", "--request-timeout-secs", "3600",
+        // One replica: the in-process bus (SIM_NATS_URL is ignored here).
+        "--nats-url=",
     ];
     let stack = sim::Stack::start(&sim::Config::parse_from(argv)).await.context("starting the stack")?;
     let url = format!("http://{}", stack.gateway_addr);

@@ -39,6 +39,11 @@ pub struct Config {
     #[arg(long, env = env::OBJECT_STORE, default_value = "./target/sim-objects")]
     pub object_store: String,
 
+    /// NATS JetStream URL for the session service's fan-out between replicas;
+    /// empty = the in-process bus (this process is the only replica).
+    #[arg(long, env = sim_session::env::NATS_URL, default_value = "")]
+    pub nats_url: String,
+
     /// Bootstrap admin bearer token (empty = none).
     #[arg(long, env = env::BOOTSTRAP_TOKEN, default_value = "", hide_env_values = true)]
     pub bootstrap_token: String,
@@ -119,6 +124,7 @@ impl Stack {
         let mut ss_cfg = sim_session::Config::parse_from(["sim-session"]);
         ss_cfg.server = config.server.clone();
         ss_cfg.map_store_url = url(ms_a);
+        ss_cfg.nats_url = config.nats_url.clone();
         let sim_session::Built { server: ss, stats: session_stats } = sim_session::build_parts(&ss_cfg, verifier.clone()).await?;
 
         let mut gw_cfg = sim_gateway::Config::parse_from(["sim-gateway"]);
