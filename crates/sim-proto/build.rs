@@ -18,6 +18,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     tonic_prost_build::configure()
+        // Hand-written, wire-identical (src/pose_batch.rs): lets the session
+        // service encode a pose once for every receiver in the same frame.
+        .extern_path(".sim.v1.PoseBatch", "crate::pose_batch::PoseBatch")
         .file_descriptor_set_path(out.join("sim_v1_descriptor.bin"))
         .compile_protos(&protos, &[root])?;
     Ok(())

@@ -7,7 +7,10 @@
 /// The `sim.v1` package.
 pub mod v1 {
     tonic::include_proto!("sim.v1");
+    pub use crate::pose_batch::{EncodedPose, PoseBatch};
 }
+
+pub mod pose_batch;
 
 /// Encoded `FileDescriptorSet` of every `sim.v1` proto file, for reflection.
 pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("sim_v1_descriptor");

@@ -59,9 +59,9 @@ pub struct Full;
 #[derive(Debug, Default)]
 struct Inner {
     events: VecDeque<pb::JoinResponse>,
-    /// The latest undelivered pose per sender, shared with the other receivers
-    /// in the same frame (cloned only when it is sent).
-    poses: HashMap<Arc<str>, Arc<pb::ParticipantPose>>,
+    /// The latest undelivered pose per sender, encoded once and shared with
+    /// the other receivers in the same frame.
+    poses: HashMap<Arc<str>, pb::EncodedPose>,
     /// Senders with a pose waiting, oldest first (fair between senders).
     pose_order: VecDeque<Arc<str>>,
     /// `Some(final status)` once closed; the stream ends after the queue drains.
@@ -142,7 +142,7 @@ impl Outbox {
     /// Only the first waiting pose wakes the stream: it then sleeps until the
     /// batch is due, so a busy session does not wake every receiver for every
     /// pose.
-    pub fn offer_pose(&self, from: &Arc<str>, pose: Arc<pb::ParticipantPose>) {
+    pub fn offer_pose(&self, from: &Arc<str>, pose: pb::EncodedPose) {
         let mut inner = self.lock();
         if inner.closed.is_some() {
             return;
@@ -208,17 +208,17 @@ impl Outbox {
     /// into one message.
     fn take_batch(&self, inner: &mut Inner, now: Instant) -> pb::JoinResponse {
         let n = inner.pose_order.len().min(MAX_POSES_PER_BATCH);
-        let mut poses = Vec::with_capacity(n);
-        while poses.len() < n {
+        let mut encoded = Vec::with_capacity(n);
+        while encoded.len() < n {
             let Some(id) = inner.pose_order.pop_front() else { break };
             if let Some(p) = inner.poses.remove(&id) {
-                poses.push(Arc::try_unwrap(p).unwrap_or_else(|shared| (*shared).clone()));
+                encoded.push(p);
             }
         }
         inner.last_batch = Some(now);
-        self.stats.delivered_poses.fetch_add(poses.len() as u64, Ordering::Relaxed);
+        self.stats.delivered_poses.fetch_add(encoded.len() as u64, Ordering::Relaxed);
         self.stats.pose_batches.fetch_add(1, Ordering::Relaxed);
-        pb::JoinResponse { seq: 0, message: Some(pb::join_response::Message::Poses(pb::PoseBatch { poses })) }
+        pb::JoinResponse { seq: 0, message: Some(pb::join_response::Message::Poses(pb::PoseBatch { poses: vec![], encoded })) }
     }
 
     /// The response stream draining this outbox.
@@ -233,13 +233,18 @@ mod tests {
 
     use super::*;
 
-    fn pose(id: &str, x: f64) -> (Arc<str>, Arc<pb::ParticipantPose>) {
+    fn pose(id: &str, x: f64) -> (Arc<str>, pb::EncodedPose) {
         let head = sim_kit::convert::rigid_to_pb("head", "m", &nalgebra::Isometry3::translation(x, 0.0, 0.0));
-        (Arc::from(id), Arc::new(pb::ParticipantPose { participant_id: id.into(), pose: Some(pb::PoseSample { head: Some(head), ..Default::default() }) }))
+        (Arc::from(id), pb::EncodedPose::new(&pb::ParticipantPose { participant_id: id.into(), pose: Some(pb::PoseSample { head: Some(head), ..Default::default() }) }))
     }
 
-    fn offer(ob: &Outbox, (id, p): (Arc<str>, Arc<pb::ParticipantPose>)) {
+    fn offer(ob: &Outbox, (id, p): (Arc<str>, pb::EncodedPose)) {
         ob.offer_pose(&id, p);
+    }
+
+    /// The poses of a batch as a client decodes them.
+    fn decoded(b: &pb::PoseBatch) -> Vec<pb::ParticipantPose> {
+        b.encoded.iter().map(|e| e.decode().expect("valid encoding")).chain(b.poses.iter().cloned()).collect()
     }
 
     #[tokio::test]
@@ -262,8 +267,9 @@ mod tests {
         assert_eq!(items[0].as_ref().map(|r| r.seq).ok(), Some(9));
         match &items[1] {
             Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(b)), .. }) => {
-                assert_eq!(b.poses.len(), 1);
-                assert_eq!(b.poses[0].pose.as_ref().and_then(|p| p.head.as_ref()).and_then(|h| h.translation).map(|t| t.x), Some(42.0));
+                let poses = decoded(b);
+                assert_eq!(poses.len(), 1);
+                assert_eq!(poses[0].pose.as_ref().and_then(|p| p.head.as_ref()).and_then(|h| h.translation).map(|t| t.x), Some(42.0));
             }
             other => panic!("expected a pose batch, got {other:?}"),
         }
@@ -278,7 +284,7 @@ mod tests {
         offer(&ob, pose("a", 1.0));
         let mut stream = ob.clone().stream();
         let first = stream.next().await;
-        assert!(matches!(first, Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(ref b)), .. })) if b.poses.len() == 1));
+        assert!(matches!(first, Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(ref b)), .. })) if b.len() == 1));
         // Within the interval: three senders, one of them twice.
         let t0 = Instant::now();
         for (id, x) in [("a", 2.0), ("b", 1.0), ("c", 1.0), ("a", 3.0)] {
@@ -289,7 +295,8 @@ mod tests {
         assert_eq!(stream.next().await.and_then(Result::ok).map(|r| r.seq), Some(5), "events go before waiting poses");
         match stream.next().await {
             Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(b)), .. })) => {
-                let ids: Vec<_> = b.poses.iter().map(|p| p.participant_id.as_str()).collect();
+                let poses = decoded(&b);
+                let ids: Vec<_> = poses.iter().map(|p| p.participant_id.as_str()).collect();
                 assert_eq!(ids, ["a", "b", "c"], "one pose per sender, oldest sender first");
             }
             other => panic!("expected a pose batch, got {other:?}"),

@@ -255,12 +255,13 @@ impl Sink for Session {
         // Members that share a frame (same local frame and alignment) get the
         // same converted pose: convert once per distinct frame, share it.
         let from: Arc<str> = Arc::from(pose.participant_id.as_str());
-        let mut converted: Vec<(&Frame, Option<Arc<pb::ParticipantPose>>)> = Vec::new();
+        let mut converted: Vec<(&Frame, Option<pb::EncodedPose>)> = Vec::new();
         for m in st.members.values().filter(|m| m.participant.participant_id != pose.participant_id) {
             let p = match converted.iter().find(|(f, _)| **f == m.frame) {
                 Some((_, p)) => p.clone(),
                 None => {
-                    let p = pose_for(m, &pose.participant_id, sample).map(Arc::new);
+                    // Encoded once here, sent as these bytes to every receiver in this frame.
+                    let p = pose_for(m, &pose.participant_id, sample).map(|p| pb::EncodedPose::new(&p));
                     if converted.len() < MAX_FRAMES_CACHED {
                         converted.push((&m.frame, p.clone()));
                     }
@@ -347,7 +348,7 @@ impl State {
 fn offer_poses(st: &State, m: &Member) {
     for (id, sample) in st.poses.iter().filter(|(id, _)| **id != m.participant.participant_id) {
         if let Some(p) = pose_for(m, id, sample) {
-            m.outbox.offer_pose(&Arc::from(id.as_str()), Arc::new(p));
+            m.outbox.offer_pose(&Arc::from(id.as_str()), pb::EncodedPose::new(&p));
         }
     }
 }
