@@ -354,6 +354,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let stop = start + Duration::from_secs_f64(args.seconds);
     let w = Window { start, stop, end: stop + Duration::from_secs_f64(args.drain) };
     win_tx.send(Some(w)).ok();
+    let probe = tokio::spawn(stall_probe(stop));
     tokio::time::sleep_until(start.into()).await;
     let (cpu0, wait0) = (cpu_seconds(), run_queue_wait_seconds());
     tokio::time::sleep_until(stop.into()).await;
@@ -364,15 +365,30 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     for t in tasks {
         all.push(t.await.context("participant task")??);
     }
+    let mut stalls = probe.await.context("stall probe")?;
+    stalls.sort_unstable();
     let stats = stack.session_stats.clone();
     stack.stop().await;
     let _ = std::fs::remove_dir_all(&objects);
     setup::drop_database(&args.admin_url, &db_name).await;
-    report(&args, &sent, all, cpu, wait, &stats);
+    report(&args, &sent, all, cpu, wait, &stats, &stalls);
     Ok(())
 }
 
-fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64, stats: &sim_session::Stats) {
+/// How late a 1 ms timer fires on the shared runtime, in µs, until `stop`:
+/// a runtime worker busy with one long poll (or starved of a CPU) shows here
+/// as a late wake-up, whatever task it delays.
+async fn stall_probe(stop: Instant) -> Vec<u32> {
+    let mut late = Vec::new();
+    while Instant::now() < stop {
+        let due = Instant::now() + Duration::from_millis(1);
+        tokio::time::sleep_until(due.into()).await;
+        late.push(u32::try_from(due.elapsed().as_micros()).unwrap_or(u32::MAX));
+    }
+    late
+}
+
+fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64, stats: &sim_session::Stats, stalls: &[u32]) {
     let n = args.participants;
     let load = |v: &[AtomicU64], i: usize| v[i].load(Ordering::Relaxed);
     let (mut expected_poses, mut expected_ann, mut dropped) = (0u64, 0u64, 0u64);
@@ -423,6 +439,9 @@ fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64, stats: 
         "cores": cores,
         "run_queue_wait_percent": wait / args.seconds * 100.0,
         "run_queue_wait_note": "time the process's threads were runnable but not on a CPU (schedstat), summed over threads, per wall second",
+        "timer_late_p99_ms": percentile_ms(stalls, 99.0),
+        "timer_late_max_ms": percentile_ms(stalls, 100.0),
+        "timer_late_note": "lateness of a 1 ms timer on the shared runtime: long polls or CPU starvation",
         "loadavg": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
         "participants": n,
         "sessions": args.sessions,
