@@ -37,6 +37,10 @@ pub struct Sandbox {
     pub objects: std::path::PathBuf,
 }
 
+/// Both ways the all-in-one gateway reaches its backends (`--backend-calls`):
+/// tests of the gateway's behaviour run under each.
+pub const BACKEND_CALLS: [&str; 2] = ["in-process", "grpc"];
+
 impl Sandbox {
     /// Starts all services on port 0 against a fresh database.
     pub async fn start() -> Sandbox {

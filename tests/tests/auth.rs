@@ -8,7 +8,14 @@ use tonic::{Code, Request};
 
 #[tokio::test]
 async fn tokens_roles_and_sites_are_enforced() {
-    let sb = Sandbox::start().await;
+    for mode in BACKEND_CALLS {
+        enforced(mode).await;
+    }
+}
+
+/// The checks, with the gateway reaching its backends in `mode`.
+async fn enforced(mode: &str) {
+    let sb = Sandbox::start_with(&["--backend-calls", mode]).await;
     site(&sb, "site-a").await;
     site(&sb, "site-b").await;
     let mut ms = sb.map_store();

@@ -106,7 +106,14 @@ fn check<T: std::fmt::Debug>(r: Result<tonic::Response<T>, tonic::Status>, code:
 
 #[tokio::test]
 async fn bad_input_gets_clear_statuses() {
-    let sb = Sandbox::start_with(&["--max-message-bytes", "1048576"]).await;
+    for mode in BACKEND_CALLS {
+        bad_input(mode).await;
+    }
+}
+
+/// The checks, with the gateway reaching its backends in `mode`.
+async fn bad_input(mode: &str) {
+    let sb = Sandbox::start_with(&["--max-message-bytes", "1048576", "--backend-calls", mode]).await;
     site(&sb, "s1").await;
     let mut ms = sb.map_store();
     let mut loc = LocalizationServiceClient::new(sb.channel.clone());

@@ -32,6 +32,9 @@ pub const MAP_STORE_URL: &str = "SIM_MAP_STORE_URL";
 pub const LOCALIZATION_URL: &str = "SIM_LOCALIZATION_URL";
 pub const SEGMENTATION_URL: &str = "SIM_SEGMENTATION_URL";
 pub const SESSION_URL: &str = "SIM_SESSION_URL";
+/// HTTP/2 connections the gateway keeps to each backend (default 4); calls
+/// are spread over them round robin.
+pub const GATEWAY_BACKEND_CONNECTIONS: &str = "SIM_GATEWAY_BACKEND_CONNECTIONS";
 
 /// Listen addresses of the backends.
 pub const MAP_STORE_ADDR: &str = "SIM_MAP_STORE_ADDR";

@@ -13,7 +13,11 @@ use tonic::body::Body;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
 use tonic_health::ServingStatus;
+use std::sync::Arc;
+
+use tokio::sync::Semaphore;
 use tower::Service;
+use tower::util::BoxCloneSyncService;
 
 use crate::limits::ResourceExhaustedLayer;
 
@@ -57,6 +61,51 @@ pub struct SimServer {
     services: Vec<&'static str>,
     health: tonic_health::server::HealthReporter,
     health_svc: HealthSvc,
+    /// Permits of the concurrency limit, shared by the listener and every
+    /// [`SimServer::local_service`].
+    limit: Arc<Semaphore>,
+}
+
+/// A server's API services as one in-process tower service: the same layer
+/// stack as the listener, without HTTP/2 or a socket (see
+/// [`SimServer::local_service`]).
+pub type LocalService = BoxCloneSyncService<Request<Body>, Response<Body>, Infallible>;
+
+/// Span of one RPC, named after the service family, the method path a field.
+#[derive(Debug, Clone, Copy)]
+pub struct RpcSpan(&'static str);
+
+impl<B> tower_http::trace::MakeSpan<B> for RpcSpan {
+    fn make_span(&mut self, req: &Request<B>) -> tracing::Span {
+        tracing::info_span!("sim.server.rpc", svc = self.0, method = %req.uri().path())
+    }
+}
+
+type Layers = tower::ServiceBuilder<
+    tower::layer::util::Stack<
+        tower::limit::GlobalConcurrencyLimitLayer,
+        tower::layer::util::Stack<
+            ResourceExhaustedLayer,
+            tower::layer::util::Stack<
+                tower_http::trace::TraceLayer<tower_http::classify::SharedClassifier<tower_http::classify::GrpcErrorsAsFailures>, RpcSpan>,
+                tower::layer::util::Identity,
+            >,
+        >,
+    >,
+>;
+
+/// The layer stack of every server, outermost first.
+fn layers(name: &'static str, limit: Arc<Semaphore>) -> Layers {
+    tower::ServiceBuilder::new()
+        // 1. one span per RPC, named after the service family, with the method
+        //    path as a field; status and latency are logged on completion.
+        .layer(tower_http::trace::TraceLayer::new_for_grpc().make_span_with(RpcSpan(name)))
+        // 2. over-limit messages: tonic says OUT_OF_RANGE, the API says
+        //    RESOURCE_EXHAUSTED.
+        .layer(ResourceExhaustedLayer)
+        // 3. a global bound on requests in flight, so overload queues at the
+        //    edge instead of exhausting memory or database connections.
+        .layer(tower::limit::GlobalConcurrencyLimitLayer::with_semaphore(limit))
 }
 
 type HealthSvc = tonic_health::pb::health_server::HealthServer<tonic_health::server::HealthService>;
@@ -68,7 +117,21 @@ impl SimServer {
         let health_svc = tonic_health::pb::health_server::HealthServer::new(
             tonic_health::server::HealthService::from_health_reporter(health.clone()),
         );
-        Self { name, options, routes: RoutesBuilder::default(), services: Vec::new(), health, health_svc }
+        let limit = Arc::new(Semaphore::new(options.concurrency_limit));
+        Self { name, options, routes: RoutesBuilder::default(), services: Vec::new(), health, health_svc, limit }
+    }
+
+    /// The API services added so far as one in-process service, behind the
+    /// same layers (span, status rewrite, the shared concurrency limit) as
+    /// the listener. For a caller in the same process (the all-in-one `sim`
+    /// binary's gateway): no HTTP/2 framing, no socket, no copy. Not covered:
+    /// the listener's request timeout and `grpc-timeout` (the caller's own
+    /// server applies both to the whole call) and health/reflection (served
+    /// by the listener).
+    pub fn local_service(&self) -> LocalService {
+        let routes = self.routes.clone().routes();
+        let svc = layers(self.name, self.limit.clone()).service(routes);
+        BoxCloneSyncService::new(tower::ServiceExt::<Request<Body>>::map_response(svc, |r: Response<_>| r.map(Body::new)))
     }
 
     /// The health reporter, for servers that report other services' status
@@ -132,22 +195,7 @@ impl SimServer {
         routes.add_service(health_svc).add_service(reflection);
 
         let opts = &self.options;
-        // The layer stack, outermost first:
-        let stack = tower::ServiceBuilder::new()
-            // 1. one span per RPC, named after the service family, with the method
-            //    path as a field; status and latency are logged on completion.
-            .layer(
-                tower_http::trace::TraceLayer::new_for_grpc().make_span_with(move |req: &Request<Body>| {
-                    tracing::info_span!("sim.server.rpc", svc = name, method = %req.uri().path())
-                }),
-            )
-            // 2. over-limit messages: tonic says OUT_OF_RANGE, the API says
-            //    RESOURCE_EXHAUSTED.
-            .layer(ResourceExhaustedLayer)
-            // 3. a global bound on requests in flight, so overload queues at the
-            //    edge instead of exhausting memory or database connections.
-            .layer(tower::limit::GlobalConcurrencyLimitLayer::new(opts.concurrency_limit))
-            .into_inner();
+        let stack = layers(name, self.limit.clone());
 
         let server = tonic::transport::Server::builder()
             // 4. per-request deadline (tonic also honours a shorter grpc-timeout).

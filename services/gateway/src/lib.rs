@@ -57,6 +57,13 @@ pub struct Config {
     /// Session backend URL.
     #[arg(long, env = env::SESSION_URL, default_value = "http://127.0.0.1:50055")]
     pub session_url: String,
+
+    /// HTTP/2 connections to each backend; calls are spread over them round
+    /// robin. One connection is one connection task, so every frame of every
+    /// stream on it is handled on one core at a time; a busy session of
+    /// streaming participants needs several.
+    #[arg(long, env = env::GATEWAY_BACKEND_CONNECTIONS, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub backend_connections: u16,
 }
 
 /// Gateway start-up errors.
@@ -70,6 +77,18 @@ pub enum Error {
 
 /// Builds the gateway server. `secret` signs principals for the backends.
 pub async fn build(config: &Config, store: sim_store::Store, secret: Vec<u8>) -> Result<SimServer, Error> {
+    build_with(config, store, secret, &backends::LocalBackends::default()).await
+}
+
+/// [`build`], calling the backends in `local` in process instead of over
+/// their URLs (their health is still polled at the URLs).
+pub async fn build_with(
+    config: &Config,
+    store: sim_store::Store,
+    secret: Vec<u8>,
+    local: &backends::LocalBackends,
+) -> Result<SimServer, Error> {
+    use backends::Upstream;
     let auth = Arc::new(auth::Authenticator::new(store, &config.bootstrap_token, secret));
     let b = backends::Backends::connect(config)?;
     let server = SimServer::new("gateway", config.server.serve_options());
@@ -77,10 +96,16 @@ pub async fn build(config: &Config, store: sim_store::Store, secret: Vec<u8>) ->
         .max_decoding_message_size(config.server.max_message_bytes);
     let server = server
         .add_service(admin)
-        .add_unreported_service(proxy::Proxy::<proxy::MapStore>::new(b.map_store.clone(), auth.clone()))
-        .add_unreported_service(proxy::Proxy::<proxy::Localization>::new(b.localization.clone(), auth.clone()))
-        .add_unreported_service(proxy::Proxy::<proxy::Segmentation>::new(b.segmentation.clone(), auth.clone()))
-        .add_unreported_service(proxy::Proxy::<proxy::Session>::new(b.session.clone(), auth));
+        .add_unreported_service(proxy::Proxy::<proxy::MapStore>::new(Upstream::new(&b.map_store, local.map_store.as_ref()), auth.clone()))
+        .add_unreported_service(proxy::Proxy::<proxy::Localization>::new(
+            Upstream::new(&b.localization, local.localization.as_ref()),
+            auth.clone(),
+        ))
+        .add_unreported_service(proxy::Proxy::<proxy::Segmentation>::new(
+            Upstream::new(&b.segmentation, local.segmentation.as_ref()),
+            auth.clone(),
+        ))
+        .add_unreported_service(proxy::Proxy::<proxy::Session>::new(Upstream::new(&b.session, local.session.as_ref()), auth));
     b.spawn_health_watch(server.health_reporter());
     Ok(server)
 }

@@ -18,11 +18,11 @@ use http::{Request, Response};
 use sim_kit::principal::{PRINCIPAL_HEADER, SIGNATURE_HEADER};
 use tonic::body::Body;
 use tonic::server::NamedService;
-use tonic::transport::Channel;
 use tonic::Status;
 use tower::{Service, ServiceExt};
 
 use crate::auth::Authenticator;
+use crate::backends::Upstream;
 
 /// A backend service family routed by the gateway.
 pub trait Backend: Send + Sync + 'static {
@@ -48,7 +48,7 @@ backend!(Session, sim_proto::service_names::SESSION);
 
 /// The proxy for backend `B`.
 pub struct Proxy<B> {
-    channel: Channel,
+    upstream: Upstream,
     auth: Arc<Authenticator>,
     _backend: PhantomData<fn() -> B>,
 }
@@ -61,13 +61,13 @@ impl<B> std::fmt::Debug for Proxy<B> {
 
 impl<B> Clone for Proxy<B> {
     fn clone(&self) -> Self {
-        Self { channel: self.channel.clone(), auth: self.auth.clone(), _backend: PhantomData }
+        Self { upstream: self.upstream.clone(), auth: self.auth.clone(), _backend: PhantomData }
     }
 }
 
 impl<B: Backend> Proxy<B> {
-    pub fn new(channel: Channel, auth: Arc<Authenticator>) -> Self {
-        Self { channel, auth, _backend: PhantomData }
+    pub fn new(upstream: Upstream, auth: Arc<Authenticator>) -> Self {
+        Self { upstream, auth, _backend: PhantomData }
     }
 }
 
@@ -85,7 +85,7 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
     }
 
     fn call(&mut self, mut req: Request<Body>) -> Self::Future {
-        let channel = self.channel.clone();
+        let upstream = self.upstream.clone();
         let auth = self.auth.clone();
         Box::pin(async move {
             let method = req.uri().path().rsplit('/').next().unwrap_or_default().to_string();
@@ -111,7 +111,10 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
             headers.remove(http::header::AUTHORIZATION);
             principal.sign_into(auth.secret(), headers);
 
-            let mut channel = channel;
+            let mut channel = match upstream {
+                Upstream::Remote(pool) => pool.pick(),
+                Upstream::Local(svc) => return svc.oneshot(req).await,
+            };
             let ready = match channel.ready().await {
                 Ok(c) => c,
                 Err(err) => return Ok(unavailable::<B>(&err)),

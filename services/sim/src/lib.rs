@@ -1,6 +1,8 @@
 //! The whole SIM backend in one process: the four backends on loopback ports
 //! and the gateway in front of them — the same `build` functions the five
-//! container binaries call, so the code path is identical. A random internal
+//! container binaries call. By default the gateway hands calls to the
+//! backends in process (`--backend-calls in-process`); `grpc` keeps the
+//! containers' path, over the backends' loopback listeners. A random internal
 //! secret is shared in-process; PostgreSQL is the one external server needed.
 
 use std::net::SocketAddr;
@@ -47,6 +49,25 @@ pub struct Config {
     /// Bootstrap admin bearer token (empty = none).
     #[arg(long, env = env::BOOTSTRAP_TOKEN, default_value = "", hide_env_values = true)]
     pub bootstrap_token: String,
+
+    /// How the gateway reaches the backends of this process: `in-process`
+    /// hands each call to the backend's service stack directly (no second
+    /// HTTP/2 hop); `grpc` goes over their loopback listeners, as separate
+    /// containers do.
+    #[arg(long, env = BACKEND_CALLS, value_enum, default_value_t = BackendCalls::InProcess)]
+    pub backend_calls: BackendCalls,
+}
+
+/// `SIM_BACKEND_CALLS`: see [`Config::backend_calls`].
+pub const BACKEND_CALLS: &str = "SIM_BACKEND_CALLS";
+
+/// How the all-in-one gateway calls its backends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackendCalls {
+    /// Directly, in process.
+    InProcess,
+    /// Over gRPC on loopback (the path of separate containers).
+    Grpc,
 }
 
 /// Start-up errors of the stack.
@@ -134,7 +155,16 @@ impl Stack {
         gw_cfg.localization_url = url(lo_a);
         gw_cfg.segmentation_url = url(se_a);
         gw_cfg.session_url = url(ss_a);
-        let gw = sim_gateway::build(&gw_cfg, store, secret.clone()).await?;
+        let local = match config.backend_calls {
+            BackendCalls::InProcess => sim_gateway::backends::LocalBackends {
+                map_store: Some(ms.local_service()),
+                localization: Some(lo.local_service()),
+                segmentation: Some(se.local_service()),
+                session: Some(ss.local_service()),
+            },
+            BackendCalls::Grpc => sim_gateway::backends::LocalBackends::default(),
+        };
+        let gw = sim_gateway::build_with(&gw_cfg, store, secret.clone(), &local).await?;
         let (gw_l, gw_a) = bind(&config.listen).await?;
 
         let tasks = vec![
