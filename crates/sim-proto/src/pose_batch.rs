@@ -137,6 +137,23 @@ mod tests {
         assert_eq!(EncodedPose::new(&pose("a", 1.0)).decode().ok(), Some(pose("a", 1.0)));
     }
 
+    /// What prost-build generates for `message PoseBatch { repeated ParticipantPose poses = 1; }`.
+    #[derive(Clone, PartialEq, prost::Message)]
+    struct Generated {
+        #[prost(message, repeated, tag = "1")]
+        poses: Vec<ParticipantPose>,
+    }
+
+    #[test]
+    fn byte_for_byte_the_generated_message() {
+        let poses = vec![pose("a", 1.0), pose("b", -2.5), pose("c", 3.25)];
+        let generated = Generated { poses: poses.clone() }.encode_to_vec();
+        let split = PoseBatch { poses: poses[2..].to_vec(), encoded: poses[..2].iter().map(EncodedPose::new).collect() };
+        assert_eq!(split.encode_to_vec(), generated);
+        assert_eq!(PoseBatch::decode(generated.as_slice()).expect("decodes").poses, poses);
+        assert_eq!(Generated::decode(split.encode_to_vec().as_slice()).expect("decodes").poses, poses);
+    }
+
     #[test]
     fn inside_a_join_response() {
         let msg = pb::JoinResponse {
