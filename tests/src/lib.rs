@@ -3,6 +3,8 @@
 
 #![allow(clippy::unwrap_used, missing_debug_implementations)]
 
+pub mod session;
+
 use clap::Parser;
 use sim_proto::v1 as pb;
 use sim_proto::v1::admin_service_client::AdminServiceClient;

@@ -16,12 +16,9 @@ use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
 use sim_proto::v1::join_response::Message as Out;
 use sim_proto::v1::localization_service_client::LocalizationServiceClient;
-use sim_proto::v1::session_service_client::SessionServiceClient;
 use sim_scene::{RenderOptions, SensorNoise, render_pinhole};
+use sim_tests::session::{self, Peer, iso_of};
 use sim_tests::*;
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
-use tonic::Streaming;
 
 const SITE: &str = "lc";
 
@@ -38,50 +35,11 @@ fn intrinsics(c: &PinholeCamera) -> pb::PinholeIntrinsics {
     pb::PinholeIntrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height, distortion: None }
 }
 
-fn iso_of(t: &pb::RigidTransform) -> Isometry3<f64> {
-    convert::rigid("t", Some(t)).unwrap().iso
-}
-
-struct Peer {
-    tx: mpsc::Sender<pb::JoinRequest>,
-    rx: Streaming<pb::JoinResponse>,
-}
-
-impl Peer {
-    async fn until<T>(&mut self, what: &str, mut f: impl FnMut(Out) -> Option<T>) -> T {
-        let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
-        loop {
-            let msg = tokio::time::timeout_at(deadline, self.rx.message())
-                .await
-                .unwrap_or_else(|_| panic!("timed out waiting for {what}"))
-                .unwrap()
-                .unwrap_or_else(|| panic!("stream ended waiting for {what}"));
-            if let Some(Out::Error(e)) = &msg.message {
-                panic!("session error while waiting for {what}: {e:?}");
-            }
-            if let Some(t) = msg.message.and_then(&mut f) {
-                return t;
-            }
-        }
-    }
-}
-
 async fn join(sb: &Sandbox, tok: &str, device: &str, frame: &str, alignment: &str) -> Peer {
-    let (tx, rx) = mpsc::channel(16);
-    let hello = pb::Hello {
-        inspection: format!("sites/{SITE}/inspections/visit"),
-        kind: if alignment.is_empty() { pb::ParticipantKind::VrHeadset } else { pb::ParticipantKind::MrHeadset } as i32,
-        device_id: device.into(),
-        display_name: device.into(),
-        local_frame: frame.into(),
-        alignment: alignment.into(),
-        resume_after_seq: 0,
-    };
-    tx.send(pb::JoinRequest { message: Some(In::Hello(hello)) }).await.unwrap();
-    let rx = SessionServiceClient::new(sb.channel.clone()).join(authed(tok, ReceiverStream::new(rx))).await.unwrap().into_inner();
-    let mut p = Peer { tx, rx };
-    let snap = p.until("snapshot", |m| if let Out::Snapshot(s) = m { Some(s) } else { None }).await;
-    assert_eq!(snap.aligned, !alignment.is_empty() || frame == "m_r");
+    let kind = if alignment.is_empty() { pb::ParticipantKind::VrHeadset } else { pb::ParticipantKind::MrHeadset };
+    let h = session::hello(&format!("sites/{SITE}/inspections/visit"), kind, device, frame, alignment);
+    let p = session::join(sb, tok, h).await.unwrap();
+    assert_eq!(p.snapshot.aligned, !alignment.is_empty() || frame == "m_r");
     p
 }
 
