@@ -99,6 +99,24 @@ async fn crud_pagination_idempotency_conflict_and_spatial_filters() {
     dedup.dedup();
     assert_eq!(dedup.len(), 7, "pages must not overlap");
 
+    // A page token belongs to its query: another filter with it is refused
+    // (AIP-158), the same query with another page size is not.
+    let first = |page_token: String, radius: Option<pb::RadiusFilter>, page_size: i32| pb::ListAnnotationsRequest {
+        parent: insp.name.clone(),
+        page_size,
+        page_token,
+        within_radius: radius,
+        ..Default::default()
+    };
+    let t1 = ms.list_annotations(authed(&tok, first(String::new(), None, 3))).await.unwrap().into_inner().next_page_token;
+    assert!(!t1.is_empty());
+    let radius = Some(pb::RadiusFilter { center: Some(v(3.1, 0.0, 0.1)), radius_m: 0.6 });
+    let err = ms.list_annotations(authed(&tok, first(t1.clone(), radius, 3))).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert!(err.message().contains("different query"), "{}", err.message());
+    let rest = ms.list_annotations(authed(&tok, first(t1, None, 10))).await.unwrap().into_inner();
+    assert_eq!(rest.annotations.len(), 4, "the token still pages its own query");
+
     // Spatial filter: within 0.6 m of (3.1, 0, 0.1) hits only the square at x=3.
     let near = ms
         .list_annotations(authed(&tok, pb::ListAnnotationsRequest {

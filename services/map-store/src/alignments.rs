@@ -9,7 +9,7 @@ use tracing::instrument;
 
 use crate::conv;
 use crate::error::{Error, invalid};
-use crate::util::{MAX_SHORT_TEXT, new_id, non_negative, page, parse, request_id, text, ts};
+use crate::util::{MAX_SHORT_TEXT, new_id, non_negative, page_of, parse, request_id, text, ts};
 use crate::Svc;
 
 /// Most observations one alignment may carry.
@@ -119,7 +119,7 @@ impl Svc {
             anchor: if r.anchor.is_empty() { None } else { Some(anchor_ref("anchor", site, &r.anchor)?) },
             device_id: (!r.device_id.is_empty()).then(|| r.device_id.clone()),
         };
-        let out = self.store.list_alignments(site, &filter, &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_alignments(site, &filter, &page_of(r)?).await?;
         Ok(pb::ListAlignmentsResponse { alignments: out.items.into_iter().map(alignment_pb).collect(), next_page_token: out.next_page_token })
     }
 }

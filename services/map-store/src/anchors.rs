@@ -9,7 +9,7 @@ use tracing::instrument;
 
 use crate::conv;
 use crate::error::{Error, invalid};
-use crate::util::{enum_value, mask, new_id, page, parse, request_id, time, ts};
+use crate::util::{enum_value, mask, new_id, page_of, parse, request_id, time, ts};
 use crate::Svc;
 
 const ANCHOR_FIELDS: &[&str] = &["reference_pose", "camera", "feature_type", "keypoint_count", "features", "global_descriptor"];
@@ -126,7 +126,7 @@ impl Svc {
                 Some((c, r.radius_m))
             }
         };
-        let out = self.store.list_anchors(ids[0], ids[1], near, full, &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_anchors(ids[0], ids[1], near, full, &page_of(r)?).await?;
         Ok(pb::ListAnchorsResponse { anchors: out.items.into_iter().map(anchor_pb).collect(), next_page_token: out.next_page_token })
     }
 
@@ -209,7 +209,7 @@ impl Svc {
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites", "maps"])?;
         p.require_site(ids[0])?;
-        let out = self.store.list_panoramas(ids[0], ids[1], &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_panoramas(ids[0], ids[1], &page_of(r)?).await?;
         Ok(pb::ListPanoramasResponse { panoramas: out.items.into_iter().map(panorama_pb).collect(), next_page_token: out.next_page_token })
     }
 

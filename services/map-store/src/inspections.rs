@@ -11,7 +11,7 @@ use tracing::instrument;
 
 use crate::conv;
 use crate::error::{Error, invalid};
-use crate::util::{MAX_LONG_TEXT, MAX_SHORT_TEXT, enum_value, mask, new_id, non_negative, page, parse, request_id, text, time, time_range, ts};
+use crate::util::{MAX_LONG_TEXT, MAX_SHORT_TEXT, enum_value, mask, new_id, non_negative, page_of, parse, request_id, text, time, time_range, ts};
 use crate::Svc;
 
 const INSPECTION_FIELDS: &[&str] = &["structure", "map", "display_name", "description", "state", "start_time", "end_time"];
@@ -187,7 +187,7 @@ impl Svc {
             Some(same_site("structure", site, &r.structure, &["sites", "structures"])?[0].to_string())
         };
         let filter = InspectionFilter { structure_id, start_from, start_until };
-        let out = self.store.list_inspections(site, &filter, &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_inspections(site, &filter, &page_of(r)?).await?;
         Ok(pb::ListInspectionsResponse {
             inspections: out.items.into_iter().map(inspection_pb).collect(),
             next_page_token: out.next_page_token,
@@ -305,7 +305,7 @@ impl Svc {
             within_radius,
             within_box,
         };
-        let out = self.store.list_annotations(site, &filter, &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_annotations(site, &filter, &page_of(r)?).await?;
         Ok(pb::ListAnnotationsResponse {
             annotations: out.items.into_iter().map(annotation_pb).collect(),
             next_page_token: out.next_page_token,

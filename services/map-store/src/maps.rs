@@ -13,7 +13,7 @@ use tracing::instrument;
 
 use crate::conv;
 use crate::error::{Error, invalid};
-use crate::util::{MAX_SHORT_TEXT, enum_value, mask, new_id, page, parse, request_id, required_text, text, ts};
+use crate::util::{MAX_SHORT_TEXT, enum_value, mask, new_id, page_of, parse, request_id, required_text, text, ts};
 use crate::Svc;
 
 /// Size of each downloaded chunk.
@@ -104,7 +104,7 @@ impl Svc {
         let r = req.get_ref();
         let site = parse("parent", &r.parent, &["sites"])?[0];
         p.require_site(site)?;
-        let out = self.store.list_maps(site, &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_maps(site, &page_of(r)?).await?;
         Ok(pb::ListMapsResponse { maps: out.items.into_iter().map(map_pb).collect(), next_page_token: out.next_page_token })
     }
 

@@ -7,7 +7,7 @@ use tonic::Request;
 use tracing::instrument;
 
 use crate::error::{Error, invalid};
-use crate::util::{MAX_LONG_TEXT, MAX_SHORT_TEXT, mask, new_id, page, parse, request_id, text, ts};
+use crate::util::{MAX_LONG_TEXT, MAX_SHORT_TEXT, mask, new_id, page_of, parse, request_id, text, ts};
 use crate::Svc;
 
 fn site_pb(r: SiteRow) -> pb::Site {
@@ -86,7 +86,7 @@ impl Svc {
     pub(crate) async fn list_sites(&self, req: Request<pb::ListSitesRequest>) -> Result<pb::ListSitesResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
-        let pg = page(r.page_size, &r.page_token)?;
+        let pg = page_of(r)?;
         let only = p.require_all_sites().is_err().then(|| p.sites.clone());
         let out = self.store.list_sites(only.as_deref(), &pg).await?;
         Ok(pb::ListSitesResponse { sites: out.items.into_iter().map(site_pb).collect(), next_page_token: out.next_page_token })
@@ -147,7 +147,7 @@ impl Svc {
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites"])?;
         p.require_site(ids[0])?;
-        let out = self.store.list_structures(ids[0], &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_structures(ids[0], &page_of(r)?).await?;
         Ok(pb::ListStructuresResponse {
             structures: out.items.into_iter().map(structure_pb).collect(),
             next_page_token: out.next_page_token,
@@ -208,7 +208,7 @@ impl Svc {
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites", "structures"])?;
         p.require_site(ids[0])?;
-        let out = self.store.list_elements(ids[0], ids[1], &page(r.page_size, &r.page_token)?).await?;
+        let out = self.store.list_elements(ids[0], ids[1], &page_of(r)?).await?;
         Ok(pb::ListElementsResponse { elements: out.items.into_iter().map(element_pb).collect(), next_page_token: out.next_page_token })
     }
 

@@ -4,6 +4,7 @@ use std::collections::BTreeSet;
 
 use chrono::{DateTime, Utc};
 use sim_kit::names;
+use sim_proto::v1 as pb;
 use sim_store::PageRequest;
 
 use crate::error::{Error, invalid};
@@ -61,6 +62,42 @@ pub fn page(size: i32, token: &str) -> Result<PageRequest, Error> {
         return invalid("page_size: must not be negative");
     }
     Ok(PageRequest::new(size.min(MAX_PAGE_SIZE), token))
+}
+
+/// A List request: its page fields, and the rest (the query a token belongs to).
+pub trait Paged: prost::Message + Clone {
+    fn page_fields(&mut self) -> (&mut i32, &mut String);
+}
+
+macro_rules! paged {
+    ($($t:ty),* $(,)?) => {
+        $(impl Paged for $t {
+            fn page_fields(&mut self) -> (&mut i32, &mut String) {
+                (&mut self.page_size, &mut self.page_token)
+            }
+        })*
+    };
+}
+
+paged!(
+    pb::ListSitesRequest,
+    pb::ListStructuresRequest,
+    pb::ListElementsRequest,
+    pb::ListMapsRequest,
+    pb::ListAnchorsRequest,
+    pb::ListPanoramasRequest,
+    pb::ListInspectionsRequest,
+    pb::ListAnnotationsRequest,
+    pb::ListAlignmentsRequest,
+);
+
+/// The page of a List request, its tokens bound to every other field of the
+/// request: a token sent with another parent or filter is INVALID_ARGUMENT.
+pub fn page_of<R: Paged>(r: &R) -> Result<PageRequest, Error> {
+    let mut query = r.clone();
+    let (size, token) = query.page_fields();
+    let (size, token) = (std::mem::take(size), std::mem::take(token));
+    Ok(page(size, &token)?.scoped(&query.encode_to_vec()))
 }
 
 /// An enum value prost accepted as i32, checked against the enum.
