@@ -4,6 +4,9 @@
 /// NATS server URL for fan-out between replicas (`nats://127.0.0.1:4222`).
 /// Empty (the default) = the in-process bus: one replica only.
 pub const NATS_URL: &str = "SIM_NATS_URL";
+/// First subject token and stream-name prefix on NATS (default `sim`), so
+/// deployments sharing one NATS server never see each other's sessions.
+pub const NATS_PREFIX: &str = "SIM_NATS_PREFIX";
 /// Events kept per session for `resume_after_seq` (default 1024). Also the
 /// `max_messages` of each session's JetStream stream with the NATS bus.
 pub const REPLAY_LOG: &str = "SIM_SESSION_REPLAY_LOG";

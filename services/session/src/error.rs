@@ -31,6 +31,9 @@ pub enum Error {
     Bus(String),
     #[error("invalid map store url {url:?}: {source}")]
     MapStoreUrl { url: String, source: tonic::transport::Error },
+    /// A start-up setting is unusable.
+    #[error("configuration: {0}")]
+    Config(String),
 }
 
 impl Error {
@@ -83,7 +86,7 @@ impl From<Error> for Status {
             },
             Error::Conflict { .. } => Status::aborted(message),
             Error::Bus(_) => Status::unavailable(message),
-            Error::MapStoreUrl { .. } => Status::internal(message),
+            Error::MapStoreUrl { .. } | Error::Config(_) => Status::internal(message),
         }
     }
 }

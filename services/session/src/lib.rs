@@ -56,6 +56,10 @@ pub struct Config {
     #[arg(long, env = env::NATS_URL, default_value = "")]
     pub nats_url: String,
 
+    /// Deployment prefix of NATS subjects and streams (letters, digits, '-', '_').
+    #[arg(long, env = env::NATS_PREFIX, default_value = nats::DEFAULT_PREFIX)]
+    pub nats_prefix: String,
+
     /// Events kept per session for resuming clients.
     #[arg(long, env = env::REPLAY_LOG, default_value_t = 1024)]
     pub replay_log: usize,
@@ -96,7 +100,7 @@ pub async fn build_parts(config: &Config, verifier: Verifier) -> Result<Built, E
     let bus: Arc<dyn bus::Bus> = if config.nats_url.is_empty() {
         Arc::new(bus::InProcessBus::with_retention(config.replay_log))
     } else {
-        Arc::new(nats::NatsBus::connect(&config.nats_url, config.replay_log).await?)
+        Arc::new(nats::NatsBus::connect_with_prefix(&config.nats_url, config.replay_log, &config.nats_prefix).await?)
     };
     build_with_bus(config, verifier, bus)
 }

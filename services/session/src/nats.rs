@@ -2,7 +2,8 @@
 //!
 //! Per session `{site}.{inspection}`:
 //! - events go to the subject `sim.session.{site}.{inspection}`, captured by the
-//!   JetStream stream `SIM_SESSION_{site}_{inspection}` (at most `replay_log`
+//!   JetStream stream `SIM_SESSION_{site}_{inspection}` (`sim` is the
+//!   deployment prefix, `SIM_NATS_PREFIX`) (at most `replay_log`
 //!   messages, 24 h). **The JetStream stream sequence is the session seq**: the
 //!   publisher learns it from the publish ack, and every replica applies events
 //!   from an ordered consumer in stream order, so seqs agree across replicas.
@@ -42,25 +43,49 @@ pub struct NatsBus {
     client: async_nats::Client,
     js: jetstream::Context,
     replay_log: usize,
+    /// First subject token and stream-name prefix of this deployment.
+    prefix: String,
 }
 
+/// The default deployment prefix: subjects `sim.session.*`, streams `SIM_SESSION_*`.
+pub const DEFAULT_PREFIX: &str = "sim";
+
 impl NatsBus {
+    /// Connects with the [`DEFAULT_PREFIX`].
     pub async fn connect(url: &str, replay_log: usize) -> Result<Self, Error> {
+        Self::connect_with_prefix(url, replay_log, DEFAULT_PREFIX).await
+    }
+
+    /// Connects; `prefix` (letters, digits, `-`, `_`) separates deployments
+    /// that share one NATS server: subjects `{prefix}.session.{site}.{inspection}`,
+    /// streams `{PREFIX}_SESSION_{site}_{inspection}`.
+    pub async fn connect_with_prefix(url: &str, replay_log: usize, prefix: &str) -> Result<Self, Error> {
+        if prefix.is_empty() || !prefix.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_') {
+            return Err(Error::Config(format!("nats prefix {prefix:?}: letters, digits, '-' and '_' only, not empty")));
+        }
         let client = async_nats::connect(url).await.map_err(|e| bus_err("connect", e))?;
         let js = jetstream::new(client.clone());
-        Ok(Self { client, js, replay_log: replay_log.max(1) })
+        Ok(Self { client, js, replay_log: replay_log.max(1), prefix: prefix.to_string() })
+    }
+
+    fn subject(&self, key: &str) -> String {
+        format!("{}.session.{key}", self.prefix)
+    }
+
+    fn stream_name(&self, key: &str) -> String {
+        format!("{}_SESSION_{}", self.prefix.to_ascii_uppercase().replace('-', "_"), key.replace('.', "_"))
     }
 }
 
 impl Bus for NatsBus {
     fn open<'a>(&'a self, key: &'a str, sink: Arc<dyn Sink>) -> BoxFuture<'a, Result<Arc<dyn Topic>, Error>> {
         Box::pin(async move {
-            let subject = format!("sim.session.{key}");
+            let subject = self.subject(key);
             let pose_subject = format!("{subject}.poses");
             let stream = self
                 .js
                 .get_or_create_stream(stream::Config {
-                    name: format!("SIM_SESSION_{}", key.replace('.', "_")),
+                    name: self.stream_name(key),
                     subjects: vec![subject.clone()],
                     max_messages: self.replay_log as i64,
                     max_age: Duration::from_secs(24 * 3600),
@@ -133,13 +158,13 @@ impl Bus for NatsBus {
         Box::pin(async move {
             // A session is live somewhere iff a replica created its stream;
             // publishing to a subject no stream captures gets no ack.
-            let name = format!("SIM_SESSION_{}", key.replace('.', "_"));
+            let name = self.stream_name(key);
             if self.js.get_stream(&name).await.is_err() {
                 return Ok(None);
             }
             let ack = self
                 .js
-                .publish(format!("sim.session.{key}"), event.encode_to_vec().into())
+                .publish(self.subject(key), event.encode_to_vec().into())
                 .await
                 .map_err(|e| bus_err("publish", e))?
                 .await

@@ -289,7 +289,12 @@ async fn fan_out_across(url_a: &str, url_b: &str, insp: &str) {
 #[tokio::test]
 async fn replicas_over_nats_jetstream() {
     let url = std::env::var("SIM_TEST_NATS_URL").unwrap_or_else(|_| "nats://127.0.0.1:4222".into());
-    let bus_a = match sim_session::nats::NatsBus::connect(&url, 64).await {
+    // A prefix of its own per run: other deployments (CI's, other test runs)
+    // on the same server are invisible to it, and it to them.
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let prefix = format!("t{}-{nanos}", std::process::id());
+    assert!(sim_session::nats::NatsBus::connect_with_prefix(&url, 64, "bad.prefix").await.is_err(), "a dot would split the subject");
+    let bus_a = match sim_session::nats::NatsBus::connect_with_prefix(&url, 64, &prefix).await {
         Ok(b) => b,
         // scripts/setup.sh starts `nats-server -js`; CI must not skip this.
         Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => panic!("no NATS server at {url} under CI=true: {e}"),
@@ -298,7 +303,7 @@ async fn replicas_over_nats_jetstream() {
             return;
         }
     };
-    let bus_b = sim_session::nats::NatsBus::connect(&url, 64).await.expect("second connection");
+    let bus_b = sim_session::nats::NatsBus::connect_with_prefix(&url, 64, &prefix).await.expect("second connection");
     let h = Harness::start().await;
     // A fresh inspection (and so JetStream stream) per run.
     let id = format!("n{}", std::process::id());
