@@ -1,7 +1,7 @@
 //! Micro-benchmark of brute-force matching (random descriptors, 2000 x 2000).
 //! Run: `taskset -c 0 cargo run --release -p sim-features --example bench_match`
 
-use sim_features::{Descriptors, MatchOptions, match_descriptors};
+use sim_features::{Descriptors, HammingKernel, MatchOptions, match_descriptors, match_descriptors_with};
 use std::time::Instant;
 
 /// On-CPU time of this thread (robust to other load on the machine), seconds.
@@ -39,6 +39,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             c = c.min(cpu_time() - c0);
         }
         println!("{name}: {:.2} ms wall, {:.2} ms cpu ({found} matches)", w * 1e3, c * 1e3);
+    }
+    // The Hamming kernels side by side (same descriptors, same run).
+    let (q, t) = (&sets[0].1, &sets[0].2);
+    for kernel in [HammingKernel::Portable, HammingKernel::detect()] {
+        let opts = MatchOptions::default();
+        let (mut w, mut found) = (f64::INFINITY, 0);
+        for _ in 0..15 {
+            let w0 = Instant::now();
+            found = match_descriptors_with(q, t, &opts, kernel)?.len();
+            w = w.min(w0.elapsed().as_secs_f64());
+        }
+        println!("ORB 2000x2000, {kernel:?} kernel: {:.2} ms wall, minimum of 15 ({found} matches)", w * 1e3);
     }
     Ok(())
 }

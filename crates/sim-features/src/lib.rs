@@ -26,7 +26,7 @@ mod xfeat_post;
 pub use blob::{AnchorFeatures, DescriptorEncoding};
 pub use decode::{ColorMode, DEFAULT_MAX_PIXELS, ImageFormat, decode, probe};
 pub use error::{BlobError, DecodeError, FeatureError};
-pub use matching::{Match, MatchOptions, match_descriptors};
+pub use matching::{HammingKernel, Match, MatchOptions, match_descriptors, match_descriptors_with};
 pub use opencv_features::{OrbConfig, OrbExtractor, SiftConfig, SiftExtractor, normalize_sift};
 pub use retrieval::{GlobalDescriptor, GlobalEncoder, HashedBow, Retrieval};
 pub use types::{Descriptors, FeatureExtractor, FeatureKind, Features, Keypoint};

@@ -4,9 +4,12 @@
 //!
 //! * Binary: Hamming distance as XOR + popcount on four `u64` words per
 //!   256-bit descriptor; each query row is computed into a buffer by a
-//!   branch-free loop, then scanned. With the hardware `popcnt` instruction
-//!   (x86-64-v2, `.cargo/config.toml`) 2000 x 2000 ORB descriptors take 7.7 ms
-//!   on one core here, against 13.9 ms for the SWAR fallback (`bench_match`).
+//!   branch-free loop, then scanned. The kernel is plain Rust compiled twice:
+//!   for the build target (x86-64-v2: scalar `popcnt`, `.cargo/config.toml`)
+//!   and, chosen at run time by (cached) CPU feature detection, with AVX-512
+//!   F/BW/VL + VPOPCNTDQ, where LLVM vectorizes `count_ones` to `vpopcntq`
+//!   over eight train descriptors at a time and the row scans to 32 `u16`
+//!   lanes ([`HammingKernel`]; figures in BENCHMARKS.md, `bench_match`).
 //! * Float: squared L2 via `|q|^2 + |t|^2 - 2 q.t`, the dot products as
 //!   blocked SGEMM (`matrixmultiply` through `ndarray`, runtime AVX/FMA
 //!   dispatch). Reported distances are Euclidean (not squared).
@@ -58,11 +61,48 @@ struct RowBest {
 /// Row bests and per-column `(best distance, best row)`.
 type Neighbours = (Vec<RowBest>, Vec<(f32, u32)>);
 
+/// The compiled variants of the Hamming matching kernel (same results, bit for bit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HammingKernel {
+    /// Build-target instructions only (scalar `popcnt` on x86-64-v2).
+    Portable,
+    /// AVX-512 F/BW/VL + VPOPCNTDQ (`vpopcntq` on eight words at once).
+    Avx512,
+}
+
+impl HammingKernel {
+    /// The fastest kernel this CPU runs (detected at run time; the standard
+    /// library caches the CPUID query).
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
+            && std::arch::is_x86_feature_detected!("popcnt")
+        {
+            return Self::Avx512;
+        }
+        Self::Portable
+    }
+}
+
 /// Matches `query` against `train` (same descriptor type and dimension).
 pub fn match_descriptors(
     query: &Descriptors,
     train: &Descriptors,
     opts: &MatchOptions,
+) -> Result<Vec<Match>, FeatureError> {
+    match_descriptors_with(query, train, opts, HammingKernel::detect())
+}
+
+/// [`match_descriptors`] with a chosen Hamming kernel (benchmarks and tests);
+/// a kernel the CPU lacks falls back to [`HammingKernel::Portable`].
+pub fn match_descriptors_with(
+    query: &Descriptors,
+    train: &Descriptors,
+    opts: &MatchOptions,
+    kernel: HammingKernel,
 ) -> Result<Vec<Match>, FeatureError> {
     query.validate()?;
     train.validate()?;
@@ -72,7 +112,7 @@ pub fn match_descriptors(
         return Err(FeatureError::InvalidArgument(format!("ratio {r} not in (0, 1]")));
     }
     let (rows, col_best) = match (query, train) {
-        (Descriptors::Binary(q), Descriptors::Binary(t)) => hamming_nn(q, t),
+        (Descriptors::Binary(q), Descriptors::Binary(t)) => hamming_nn(q, t, kernel),
         (Descriptors::Float(q, dq), Descriptors::Float(t, dt)) if dq == dt => l2_nn(q, t, *dq)?,
         _ => {
             return Err(FeatureError::Incompatible(format!(
@@ -111,6 +151,7 @@ pub fn match_descriptors(
 }
 
 /// Packs 32 bytes into four little-endian `u64` words.
+#[inline(always)]
 fn pack(d: &[u8; 32]) -> [u64; 4] {
     let mut w = [0u64; 4];
     for (k, c) in d.chunks_exact(8).enumerate() {
@@ -165,6 +206,7 @@ fn popcount4(a: u64, b: u64, c: u64, d: u64) -> u16 {
 /// Per-row best two of an integer distance row, and per-column best update,
 /// as separate branch-free passes the compiler vectorizes. Returns `(d1, d2, j)`
 /// with `d2 == T::MAX` when there is no second neighbour; `row` must be non-empty.
+#[inline(always)]
 fn scan_int<T: Copy + Ord>(row: &[T], max: T, i: u32, col_d: &mut [T], col_i: &mut [u32]) -> (T, T, u32) {
     let n = row.len();
     let (col_d, col_i) = (&mut col_d[..n], &mut col_i[..n]);
@@ -180,17 +222,89 @@ fn scan_int<T: Copy + Ord>(row: &[T], max: T, i: u32, col_d: &mut [T], col_i: &m
     (m1, m2, j as u32)
 }
 
+/// Hamming distance of four XORed words: `count_ones` when the code is
+/// compiled with a hardware popcount (`HW`), else [`popcount4`].
+#[inline(always)]
+fn popcount_words<const HW: bool>(x0: u64, x1: u64, x2: u64, x3: u64) -> u16 {
+    if HW { (x0.count_ones() + x1.count_ones() + x2.count_ones() + x3.count_ones()) as u16 } else { popcount4(x0, x1, x2, x3) }
+}
+
 /// Distances of packed query `a` to every train descriptor (SoA words).
-fn hamming_row(a: &[u64; 4], out: &mut [u16], w0: &[u64], w1: &[u64], w2: &[u64], w3: &[u64]) {
+#[inline(always)]
+fn hamming_row<const HW: bool>(a: &[u64; 4], out: &mut [u16], w0: &[u64], w1: &[u64], w2: &[u64], w3: &[u64]) {
     let n = out.len();
     let (w0, w1, w2, w3) = (&w0[..n], &w1[..n], &w2[..n], &w3[..n]);
     let [a0, a1, a2, a3] = *a;
     for j in 0..n {
-        out[j] = popcount4(a0 ^ w0[j], a1 ^ w1[j], a2 ^ w2[j], a3 ^ w3[j]);
+        out[j] = popcount_words::<HW>(a0 ^ w0[j], a1 ^ w1[j], a2 ^ w2[j], a3 ^ w3[j]);
     }
 }
 
-fn hamming_nn(q: &[[u8; 32]], t: &[[u8; 32]]) -> Neighbours {
+/// One query row in one pass, for `n <= 65536` train descriptors: the
+/// distances into `out`, the per-column best update (strict `<`: the first row
+/// wins ties, as [`scan_int`]), and the row minimum with its first index as
+/// the minimum of the key `d << 16 | j` — a plain `min` reduction, so the
+/// whole loop vectorizes. The second distance is the minimum over every other
+/// column (two more `min` passes). Same `(d1, d2, j)` as [`scan_int`].
+#[inline(always)]
+fn hamming_row_fused<const HW: bool>(a: &[u64; 4], i: u32, out: &mut [u16], w: [&[u64]; 4], col_d: &mut [u16], col_i: &mut [u32]) -> (u16, u16, u32) {
+    let n = out.len();
+    let (w0, w1, w2, w3) = (&w[0][..n], &w[1][..n], &w[2][..n], &w[3][..n]);
+    let (col_d, col_i) = (&mut col_d[..n], &mut col_i[..n]);
+    let [a0, a1, a2, a3] = *a;
+    let mut key = u32::MAX;
+    for j in 0..n {
+        let d = popcount_words::<HW>(a0 ^ w0[j], a1 ^ w1[j], a2 ^ w2[j], a3 ^ w3[j]);
+        out[j] = d;
+        let lt = d < col_d[j];
+        col_d[j] = if lt { d } else { col_d[j] };
+        col_i[j] = if lt { i } else { col_i[j] };
+        key = key.min((u32::from(d) << 16) | j as u32);
+    }
+    let (d1, j) = ((key >> 16) as u16, (key & 0xffff) as usize);
+    let d2 = min_u16(&out[..j]).min(min_u16(out.get(j + 1..).unwrap_or(&[])));
+    (d1, d2, j as u32)
+}
+
+/// Smallest value of `s` (`u16::MAX` when empty); a plain loop, so it is
+/// compiled inside (and with the features of) the calling kernel.
+#[inline(always)]
+fn min_u16(s: &[u16]) -> u16 {
+    let mut m = u16::MAX;
+    for &v in s {
+        m = m.min(v);
+    }
+    m
+}
+
+/// Runs [`hamming_nn_body`] compiled for `kernel` when the CPU has it.
+fn hamming_nn(q: &[[u8; 32]], t: &[[u8; 32]], kernel: HammingKernel) -> Neighbours {
+    #[cfg(target_arch = "x86_64")]
+    if kernel == HammingKernel::Avx512 && HammingKernel::detect() == HammingKernel::Avx512 {
+        // SAFETY: `hamming_nn_avx512` only needs the CPU to support the target
+        // features it enables (AVX-512 F/BW/VL/VPOPCNTDQ, POPCNT); `detect()`
+        // has just confirmed each of them at run time. It is otherwise safe
+        // Rust (bounds-checked slices, no pointers).
+        #[allow(unsafe_code)]
+        return unsafe { hamming_nn_avx512(q, t) };
+    }
+    let _ = kernel;
+    hamming_nn_body::<false>(q, t)
+}
+
+/// [`hamming_nn_body`] with AVX-512 code generation (LLVM turns `count_ones`
+/// into `vpopcntq`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vpopcntdq,popcnt")]
+fn hamming_nn_avx512(q: &[[u8; 32]], t: &[[u8; 32]]) -> Neighbours {
+    hamming_nn_body::<true>(q, t)
+}
+
+/// Nearest two train descriptors of every query row, and the nearest query
+/// row of every train descriptor; inlined into each compiled kernel. `HW`:
+/// the code is compiled with a hardware popcount, use `count_ones` directly.
+#[inline(always)]
+fn hamming_nn_body<const HW: bool>(q: &[[u8; 32]], t: &[[u8; 32]]) -> Neighbours {
     // Structure of arrays: one vector per 64-bit word for contiguous SIMD loads.
     let mut words: [Vec<u64>; 4] = Default::default();
     for d in t {
@@ -202,20 +316,24 @@ fn hamming_nn(q: &[[u8; 32]], t: &[[u8; 32]]) -> Neighbours {
     let mut col_i = vec![u32::MAX; m];
     let mut buf = vec![0u16; m];
     let [w0, w1, w2, w3] = &words;
-    let rows = q
-        .iter()
-        .enumerate()
-        .map(|(i, d)| {
-            let a = pack(d);
-            hamming_row(&a, &mut buf, w0, w1, w2, w3);
-            if m == 0 {
-                return RowBest { d1: f32::INFINITY, d2: f32::INFINITY, j: 0 };
-            }
-            let (d1, d2, j) = scan_int(&buf, u16::MAX, i as u32, &mut col_d, &mut col_i);
-            let d2 = if d2 == u16::MAX { f32::INFINITY } else { f32::from(d2) };
-            RowBest { d1: f32::from(d1), d2, j }
-        })
-        .collect();
+    // Plain loops, no closures: closures and iterator adapters are compiled
+    // as separate functions without this kernel's target features.
+    let mut rows = Vec::with_capacity(q.len());
+    for (i, d) in q.iter().enumerate() {
+        if m == 0 {
+            rows.push(RowBest { d1: f32::INFINITY, d2: f32::INFINITY, j: 0 });
+            continue;
+        }
+        let a = pack(d);
+        let (d1, d2, j) = if m <= 1 << 16 {
+            hamming_row_fused::<HW>(&a, i as u32, &mut buf, [w0, w1, w2, w3], &mut col_d, &mut col_i)
+        } else {
+            hamming_row::<HW>(&a, &mut buf, w0, w1, w2, w3);
+            scan_int(&buf, u16::MAX, i as u32, &mut col_d, &mut col_i)
+        };
+        let d2 = if d2 == u16::MAX { f32::INFINITY } else { f32::from(d2) };
+        rows.push(RowBest { d1: f32::from(d1), d2, j });
+    }
     let col_best = col_d.iter().zip(col_i).map(|(&d, i)| (f32::from(d), i)).collect();
     (rows, col_best)
 }
@@ -262,6 +380,61 @@ fn l2_nn(q: &[f32], t: &[f32], dim: usize) -> Result<Neighbours, FeatureError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Random descriptors; with `near`, each train row is a query row with
+    /// `flips` bits flipped, so real matches, ties and ratio rejections occur.
+    fn sets(seed: u64, n: usize, m: usize, near: bool, flips: u32) -> (Vec<[u8; 32]>, Vec<[u8; 32]>) {
+        let mut s = seed | 1;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let q: Vec<[u8; 32]> = (0..n).map(|_| std::array::from_fn(|_| next() as u8)).collect();
+        let t = (0..m)
+            .map(|j| {
+                if near && !q.is_empty() {
+                    let mut d = q[(next() as usize + j) % q.len()];
+                    for _ in 0..flips {
+                        let b = (next() % 256) as usize;
+                        d[b / 8] ^= 1 << (b % 8);
+                    }
+                    d
+                } else {
+                    std::array::from_fn(|_| next() as u8)
+                }
+            })
+            .collect();
+        (q, t)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The AVX-512 kernel (when this CPU has it; else the fallback again)
+        /// gives exactly the portable kernel's matches, and the nearest
+        /// neighbour agrees with a naive scalar scan (first index of the minimum).
+        #[test]
+        fn hamming_kernels_agree(seed in any::<u64>(), n in 0usize..200, m in 0usize..200, near in any::<bool>(), flips in 0u32..40) {
+            let (q, t) = sets(seed, n, m, near, flips);
+            let (qd, td) = (Descriptors::Binary(q.clone()), Descriptors::Binary(t.clone()));
+            let plain = MatchOptions { ratio: None, cross_check: false, max_distance: None };
+            for opts in [MatchOptions::default(), plain, MatchOptions { ratio: Some(0.9), cross_check: true, max_distance: Some(60.0) }] {
+                let a = match_descriptors_with(&qd, &td, &opts, HammingKernel::Portable).unwrap_or_default();
+                let b = match_descriptors_with(&qd, &td, &opts, HammingKernel::detect()).unwrap_or_default();
+                prop_assert_eq!(&a, &b);
+            }
+            let nn = match_descriptors_with(&qd, &td, &plain, HammingKernel::detect()).unwrap_or_default();
+            prop_assert_eq!(nn.len(), if m == 0 { 0 } else { n });
+            for x in nn {
+                let row: Vec<u32> = t.iter().map(|d| hamming(&pack(&q[x.query as usize]), &pack(d))).collect();
+                let best = row.iter().copied().min().unwrap_or(u32::MAX);
+                prop_assert_eq!(x.distance, best as f32);
+                prop_assert_eq!(Some(x.train as usize), row.iter().position(|&d| d == best));
+            }
+        }
+    }
 
     #[test]
     fn hamming_counts_bits() {
