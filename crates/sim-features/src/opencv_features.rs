@@ -11,7 +11,8 @@
 
 use crate::error::FeatureError;
 use crate::types::{Descriptors, FeatureExtractor, FeatureKind, Features, Keypoint, check_grey};
-use opencv::core::{Mat, MatTraitConst, Vector, no_array, CV_32F, CV_8U};
+use opencv::core::{Mat, MatTraitConst, Size, Vector, no_array, CV_32F, CV_8U};
+use opencv::imgproc;
 use opencv::features2d::{ORB, ORB_ScoreType, SIFT};
 use opencv::prelude::*;
 
@@ -128,6 +129,9 @@ impl FeatureExtractor for OrbExtractor {
     }
 }
 
+/// Default [`SiftConfig::upsample`] (chosen on the TUM bench, BENCHMARKS.md).
+pub const UPSAMPLE: f64 = 1.5;
+
 /// SIFT parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SiftConfig {
@@ -143,6 +147,10 @@ pub struct SiftConfig {
     pub sigma: f64,
     /// Apply the RootSIFT mapping.
     pub root_sift: bool,
+    /// Resolution of the first scale-space octave relative to the image: 2
+    /// doubles it (octave -1, Lowe 2004 §3.3, OpenCV's only mode), 1 starts
+    /// at the image itself (octave 0); see [`SiftExtractor`].
+    pub upsample: f64,
 }
 
 impl Default for SiftConfig {
@@ -154,11 +162,28 @@ impl Default for SiftConfig {
             edge_threshold: 10.0,
             sigma: 1.6,
             root_sift: true,
+            upsample: UPSAMPLE,
         }
     }
 }
 
 /// SIFT / RootSIFT extractor (128-d float, unit L2 norm).
+///
+/// OpenCV 4.6 always doubles the image first (octave -1), about three
+/// quarters of the extraction time at 640x480 (BENCHMARKS.md). A smaller
+/// [`SiftConfig::upsample`] `u` runs the detector on the image resized by
+/// `f = u/2` (area interpolation), so OpenCV's internal doubling builds the
+/// first octave at `u` times the image resolution. Pixel centres stay
+/// consistent (`x_s = (x + 1/2) f - 1/2` down, `x_d = 2 x_s + 1/2` up): with
+/// OpenCV's reported `x' = x_d / 2`, keypoints map back by
+/// `x = (2 x' + 1/2) / (2 f) - 1/2` and sizes by `1/f`. At `u = 1` the grid is
+/// the image's own and lacks only frequencies above a quarter of the sampling
+/// rate, which the octave base blur `sigma = 1.6` removes anyway (Gaussian
+/// response `exp(-2 pi^2 sigma^2 f^2) = 0.04` at 0.25 cycles/px): octaves >= 0
+/// of the full image without the doubled one. (OpenCV's own doubled-octave
+/// positions are a quarter pixel off: it reports `x_d / 2` for the doubled
+/// pixel centred at `x_d / 2 - 1/4`; the mapping here has no such shift,
+/// `tests/real_data.rs` measures both.)
 #[derive(Debug, Clone, Default)]
 pub struct SiftExtractor {
     /// Parameters.
@@ -206,8 +231,26 @@ impl FeatureExtractor for SiftExtractor {
         )?;
         let mut kps = Vector::new();
         let mut desc = Mat::default();
-        sift.detect_and_compute(grey, &no_array(), &mut kps, &mut desc, false)?;
-        let keypoints = keypoints_from(&kps);
+        let (w, h) = (grey.cols(), grey.rows());
+        let f = c.upsample / 2.0;
+        let small = (f > 0.0 && f < 1.0 && w >= 32 && h >= 32).then(|| Size::new(((f64::from(w) * f).round() as i32).max(16), ((f64::from(h) * f).round() as i32).max(16)));
+        if let Some(size) = small {
+            let mut img = Mat::default();
+            imgproc::resize(grey, &mut img, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+            sift.detect_and_compute(&img, &no_array(), &mut kps, &mut desc, false)?;
+        } else {
+            sift.detect_and_compute(grey, &no_array(), &mut kps, &mut desc, false)?;
+        }
+        let mut keypoints = keypoints_from(&kps);
+        if let Some(size) = small {
+            // Reported positions -> this image (the actual, rounded scale per axis).
+            let (fx, fy) = (size.width as f32 / w as f32, size.height as f32 / h as f32);
+            for k in &mut keypoints {
+                k.x = (2.0 * k.x + 0.5) / (2.0 * fx) - 0.5;
+                k.y = (2.0 * k.y + 0.5) / (2.0 * fy) - 0.5;
+                k.size /= fx;
+            }
+        }
         check_rows(&desc, keypoints.len(), 128, CV_32F)?;
         let mut data: Vec<f32> = if keypoints.is_empty() {
             Vec::new()

@@ -12,8 +12,8 @@ use common::tum::{self, Dataset};
 use opencv::core::{Mat, Scalar, CV_8UC1};
 use opencv::prelude::*;
 use sim_features::{
-    Descriptors, FeatureExtractor, FeatureKind, MatchOptions, OrbExtractor, SiftExtractor, XFeatConfig, XFeatExtractor,
-    match_descriptors,
+    Descriptors, FeatureExtractor, FeatureKind, MatchOptions, OrbExtractor, SiftConfig, SiftExtractor, XFeatConfig,
+    XFeatExtractor, match_descriptors,
 };
 
 fn dataset() -> Option<Dataset> {
@@ -65,6 +65,39 @@ fn sift_on_tum_frame() {
         }
     } else {
         panic!("SIFT must give float descriptors");
+    }
+}
+
+/// A smaller first octave (`upsample` < 2, the detector run on a resized
+/// image) maps keypoints back onto the image's own pixel grid: the features
+/// also found with OpenCV's doubling sit at the same places, up to the
+/// quarter pixel by which OpenCV's doubled-octave positions are shifted (it
+/// reports `x_d / 2` for the doubled pixel whose centre is `x_d / 2 - 1/4`).
+#[test]
+fn sift_upsample_keeps_keypoint_positions() {
+    let Some(ds) = dataset() else { return };
+    let sift = |u: f64| SiftExtractor::new(SiftConfig { upsample: u, ..Default::default() });
+    let full = sift(2.0).extract(&ds.grey[0]).expect("extract");
+    for u in [1.5, 1.0] {
+        let f = sift(u).extract(&ds.grey[0]).expect("extract");
+        let opts = MatchOptions { ratio: Some(0.6), ..Default::default() };
+        let m = match_descriptors(&f.descriptors, &full.descriptors, &opts).expect("match");
+        let off: Vec<(f32, f32)> = m
+            .iter()
+            .map(|x| {
+                let (a, b) = (&f.keypoints[x.query as usize], &full.keypoints[x.train as usize]);
+                (a.x - b.x, a.y - b.y)
+            })
+            .collect();
+        let n = off.len().max(1) as f32;
+        let (dx, dy) = (off.iter().map(|o| o.0).sum::<f32>() / n, off.iter().map(|o| o.1).sum::<f32>() / n);
+        let mut r: Vec<f32> = off.iter().map(|o| (o.0 + 0.25).hypot(o.1 + 0.25)).collect();
+        r.sort_by(f32::total_cmp);
+        let med = r.get(r.len() / 2).copied().unwrap_or(f32::INFINITY);
+        println!("upsample {u}: {} features, {} matches to upsample 2, mean offset ({dx:.3}, {dy:.3}) px, median residual {med:.3} px", f.len(), m.len());
+        assert!(m.len() >= 200, "{} matches", m.len());
+        assert!((dx + 0.25).abs() < 0.1 && (dy + 0.25).abs() < 0.1, "mean offset ({dx}, {dy}) px");
+        assert!(med < 0.3, "median residual {med} px");
     }
 }
 
