@@ -32,6 +32,12 @@ pub struct Args {
     /// (prints the per-stage times of every query); no logging when absent.
     #[arg(long)]
     pub log: Option<String>,
+    /// Localize the query set this many times: accuracy from the first round
+    /// (the service is deterministic), query times over all rounds (steadier
+    /// medians on a shared machine; the first query of round 1 also trains
+    /// the map's retrieval vocabulary).
+    #[arg(long, default_value_t = 1)]
+    pub rounds: usize,
 }
 
 const TOKEN: &str = "bench-bootstrap-token";
@@ -191,34 +197,39 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
 
     let (mut te, mut re, mut ms_q, mut cpu_q) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut queries, mut localized, mut good) = (0usize, 0usize, 0usize);
-    for q in (1..ds.frames.len()).step_by(2) {
-        queries += 1;
-        let req = pb::LocalizeRequest {
-            map: map.clone(),
-            image: png(rgb(q)?),
-            camera: Some(ds.camera.clone()),
-            local_pose: rigid("c_q", "m_q", &Isometry3::identity()),
-            feature_type: ft as i32,
-            ..Default::default()
-        };
-        let (t, c) = (Instant::now(), process_cpu_ms());
-        let resp = loc.localize(authed(req)).await?.into_inner();
-        ms_q.push(t.elapsed().as_secs_f64() * 1e3);
-        cpu_q.push(process_cpu_ms() - c);
-        let pose = resp.query_pose.as_ref().filter(|_| resp.verdict == pb::LocalizationVerdict::Localized as i32);
-        let Some(pose) = pose else {
-            println!("query {q}: not localized ({}) {}", resp.failure, resp.message);
-            continue;
-        };
-        localized += 1;
-        let est = sim_kit::convert::rigid("query_pose", Some(pose))?.iso;
-        let gt = ds.frames[q].1;
-        let dt = (est.translation.vector - gt.translation.vector).norm() * 100.0;
-        let dr = (est.rotation.inverse() * gt.rotation).angle().to_degrees();
-        good += usize::from(dt < 5.0 && dr < 5.0);
-        te.push(dt);
-        re.push(dr);
-        println!("query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms ({:.0} ms cpu)", resp.match_count, resp.inlier_count, resp.reprojection_rms_px, ms_q.last().copied().unwrap_or(0.0), cpu_q.last().copied().unwrap_or(0.0));
+    for round in 0..args.rounds.max(1) {
+        for q in (1..ds.frames.len()).step_by(2) {
+            let req = pb::LocalizeRequest {
+                map: map.clone(),
+                image: png(rgb(q)?),
+                camera: Some(ds.camera.clone()),
+                local_pose: rigid("c_q", "m_q", &Isometry3::identity()),
+                feature_type: ft as i32,
+                ..Default::default()
+            };
+            let (t, c) = (Instant::now(), process_cpu_ms());
+            let resp = loc.localize(authed(req)).await?.into_inner();
+            ms_q.push(t.elapsed().as_secs_f64() * 1e3);
+            cpu_q.push(process_cpu_ms() - c);
+            if round > 0 {
+                continue;
+            }
+            queries += 1;
+            let pose = resp.query_pose.as_ref().filter(|_| resp.verdict == pb::LocalizationVerdict::Localized as i32);
+            let Some(pose) = pose else {
+                println!("query {q}: not localized ({}) {}", resp.failure, resp.message);
+                continue;
+            };
+            localized += 1;
+            let est = sim_kit::convert::rigid("query_pose", Some(pose))?.iso;
+            let gt = ds.frames[q].1;
+            let dt = (est.translation.vector - gt.translation.vector).norm() * 100.0;
+            let dr = (est.rotation.inverse() * gt.rotation).angle().to_degrees();
+            good += usize::from(dt < 5.0 && dr < 5.0);
+            te.push(dt);
+            re.push(dr);
+            println!("query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms ({:.0} ms cpu)", resp.match_count, resp.inlier_count, resp.reprojection_rms_px, ms_q.last().copied().unwrap_or(0.0), cpu_q.last().copied().unwrap_or(0.0));
+        }
     }
     stack.stop().await;
     let _ = std::fs::remove_dir_all(&objects);
@@ -226,6 +237,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         "features": args.features,
         "anchors": anchors,
         "queries": queries,
+        "rounds": args.rounds.max(1),
         "localized": localized,
         "median_cm": pct(&mut te, 0.5),
         "median_deg": pct(&mut re, 0.5),

@@ -87,7 +87,7 @@ impl Localization {
             Ok((sol, t_index, t.elapsed().as_secs_f64() * 1e3 - t_index))
         })
         .await?;
-        tracing::debug!(map, views_ms = t_views, list_ms = t_list, index_ms = t_index, solve_ms = t_solve, inliers = sol.inliers, "localization stages");
+        tracing::debug!(map, views_ms = t_views, list_ms = t_list, index_ms = t_index, solve_ms = t_solve, inliers = sol.inliers, anchors = sol.anchors_matched, "localization stages");
         Ok(sol)
     }
 

@@ -86,6 +86,30 @@ fn rig_of_three_cameras_solves_when_one_sees_nothing_of_the_anchors() {
 }
 
 #[test]
+fn anchors_are_added_only_while_the_pose_is_not_confident() {
+    let cam = camera(512, 384, 60.0);
+    let poses = orbit();
+    let anchors = vec![anchor_at(0, &cam), anchor_at(2, &cam), anchor_at(4, &cam)];
+    let q = render(&cam, &poses[1], 0.0, 11);
+    let view = engine().pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let views = [view];
+    let one = solve(&views, &anchors, &SolveOptions::default()).unwrap();
+    let all = solve(&views, &anchors, &SolveOptions { confident_inliers: usize::MAX, ..Default::default() }).unwrap();
+    println!("adaptive: {} anchors, {} inliers; all: {} anchors, {} inliers", one.anchors_matched, one.inliers, all.anchors_matched, all.inliers);
+    assert!(one.localized() && all.localized(), "{} / {}", one.message, all.message);
+    assert!(one.inliers >= SolveOptions::default().confident_inliers);
+    assert_eq!(one.anchors_matched, 1);
+    assert_eq!(all.anchors_matched, 3);
+    // Not confident after the first anchor: the next ones are matched jointly.
+    let strict = solve(&views, &anchors, &SolveOptions { confident_inliers: one.inliers + 1, ..Default::default() }).unwrap();
+    assert!(strict.localized() && strict.anchors_matched >= 2 && strict.matches > one.matches, "{}", strict.message);
+    for s in [&one, &all, &strict] {
+        let (dt, dr) = cm(&s.rig_from_map.unwrap().inverse(), &poses[1]);
+        assert!(dt < 2.0 && dr < 1.0, "{dt} cm {dr} deg");
+    }
+}
+
+#[test]
 fn panorama_localizes_against_rgbd_anchors() {
     let cam = camera(384, 384, 90.0);
     let poses = orbit();
