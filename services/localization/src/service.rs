@@ -223,7 +223,7 @@ impl LocalizationService for Localization {
         })
         .await?;
         let anchors = self.store.candidates(&auth, &r.map, ft, r.position_hint.as_ref()).await?;
-        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::default(), (f64::NAN, f64::NAN)).await?;
+        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN)).await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,
@@ -250,7 +250,7 @@ impl LocalizationService for Localization {
         let (engine, img, faces, size) = (self.engine.clone(), r.image.clone().unwrap_or_default(), r.cubemap_faces, r.face_size);
         let (views, pano) = blocking(move || panorama::views(&engine, ft, &img, faces, size)).await?;
         let anchors = self.store.candidates(&auth, &r.map, ft, None).await?;
-        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::default(), (f64::NAN, f64::NAN)).await?;
+        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN)).await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,

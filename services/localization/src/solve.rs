@@ -68,6 +68,16 @@ pub struct SolveOptions {
     pub max_rms_px: f64,
 }
 
+impl SolveOptions {
+    /// For rigs and panoramas (MSL): every view matches all its
+    /// `max_anchors` top anchors, no early stop. Their speed has no goal and
+    /// their accuracy gains from the extra anchors (demo panorama: 2.4 cm with
+    /// the early stop, 1.0 cm without).
+    pub fn multi_view() -> Self {
+        Self { confident_inliers: usize::MAX, ..Self::default() }
+    }
+}
+
 impl Default for SolveOptions {
     fn default() -> Self {
         Self {
