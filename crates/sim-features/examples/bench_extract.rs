@@ -5,15 +5,10 @@
 
 use sim_features::{ColorMode, FeatureExtractor, OrbConfig, OrbExtractor, SiftConfig, SiftExtractor, decode};
 
-const ROUNDS: usize = 3;
+mod common;
+use common::cpu_time;
 
-/// On-CPU time of this thread, seconds.
-fn cpu_time() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()))
-        .map_or(f64::NAN, |ns| ns * 1e-9)
-}
+const ROUNDS: usize = 3;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(1).unwrap_or_else(|| "../shared/data/tum_fr2_desk".into());

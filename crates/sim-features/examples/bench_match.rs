@@ -1,16 +1,12 @@
 //! Micro-benchmark of brute-force matching (random descriptors, 2000 x 2000).
 //! Run: `taskset -c 0 cargo run --release -p sim-features --example bench_match`
 
-use sim_features::{Descriptors, HammingKernel, MatchOptions, match_descriptors, match_descriptors_with};
 use std::time::Instant;
 
-/// On-CPU time of this thread (robust to other load on the machine), seconds.
-fn cpu_time() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()))
-        .map_or(f64::NAN, |ns| ns * 1e-9)
-}
+use sim_features::{Descriptors, HammingKernel, MatchOptions, match_descriptors, match_descriptors_with};
+
+mod common;
+use common::cpu_time;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut s = 0x1234_5678_9abc_def1u64;
