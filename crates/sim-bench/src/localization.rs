@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use sim_proto::v1 as pb;
 use sim_proto::v1::localization_service_client::LocalizationServiceClient;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
@@ -48,43 +48,8 @@ struct Dataset {
 }
 
 fn load(dir: &Path) -> anyhow::Result<Dataset> {
-    let mut kv = std::collections::HashMap::new();
-    for line in std::fs::read_to_string(dir.join("camera.txt")).context("camera.txt")?.lines() {
-        let t: Vec<&str> = line.split_whitespace().collect();
-        if t.len() >= 2 && !t[0].starts_with('#') {
-            kv.insert(t[0].to_string(), t[1..].iter().filter_map(|s| s.parse::<f64>().ok()).collect::<Vec<_>>());
-        }
-    }
-    let get = |k: &str| kv.get(k).and_then(|v| v.first().copied()).with_context(|| format!("camera.txt: no {k}"));
-    let d = kv.get("dist").cloned().unwrap_or_default();
-    let dk = |i: usize| d.get(i).copied().unwrap_or(0.0);
-    let (mut frames, mut size) = (Vec::new(), (640, 480));
-    for line in std::fs::read_to_string(dir.join("groundtruth.txt")).context("groundtruth.txt")?.lines() {
-        let t: Vec<&str> = line.split_whitespace().collect();
-        if t.len() != 8 || t[0].starts_with('#') {
-            continue;
-        }
-        let v: Vec<f64> = t[1..].iter().map(|s| s.parse()).collect::<Result<_, _>>()?;
-        let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
-        frames.push((t[0].to_string(), Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)));
-    }
-    frames.sort_by(|a, b| a.0.cmp(&b.0));
-    if let Some((name, _)) = frames.first() {
-        let b = std::fs::read(dir.join("rgb").join(format!("{name}.png")))?;
-        if b.len() > 24 {
-            size = (u32::from_be_bytes([b[16], b[17], b[18], b[19]]), u32::from_be_bytes([b[20], b[21], b[22], b[23]]));
-        }
-    }
-    let camera = pb::PinholeIntrinsics {
-        fx: get("fx")?,
-        fy: get("fy")?,
-        cx: get("cx")?,
-        cy: get("cy")?,
-        width: size.0,
-        height: size.1,
-        distortion: Some(pb::Distortion { k1: dk(0), k2: dk(1), p1: dk(2), p2: dk(3), k3: dk(4) }),
-    };
-    Ok(Dataset { camera, frames })
+    let seq = sim_data::tum::load(dir)?;
+    Ok(Dataset { camera: seq.camera.to_pb(), frames: seq.frames.into_iter().map(|f| (f.name, f.pose)).collect() })
 }
 
 fn authed<T>(msg: T) -> Request<T> {

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use sim_kit::convert::rigid_to_pb;
 use sim_localization::engine::Engine;
 use sim_localization::extract::{Extractors, ModelPaths};
@@ -24,31 +24,9 @@ fn tum_fr2_desk_orb_localizes_odd_frames() {
         println!("skipped: no data");
         return;
     }
-    let mut kv = std::collections::HashMap::new();
-    for line in std::fs::read_to_string(dir.join("camera.txt")).unwrap().lines() {
-        let t: Vec<&str> = line.split_whitespace().collect();
-        if t.len() >= 2 && !t[0].starts_with('#') {
-            kv.insert(t[0].to_string(), t[1..].iter().filter_map(|s| s.parse::<f64>().ok()).collect::<Vec<_>>());
-        }
-    }
-    let d = &kv["dist"];
-    let k = pb::PinholeIntrinsics {
-        fx: kv["fx"][0], fy: kv["fy"][0], cx: kv["cx"][0], cy: kv["cy"][0], width: 640, height: 480,
-        distortion: Some(pb::Distortion { k1: d[0], k2: d[1], p1: d[2], p2: d[3], k3: d[4] }),
-    };
-    let mut frames: Vec<(String, Isometry3<f64>)> = std::fs::read_to_string(dir.join("groundtruth.txt"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .filter_map(|l| {
-            let v: Vec<f64> = l.split_whitespace().skip(1).filter_map(|s| s.parse().ok()).collect();
-            (v.len() == 7).then(|| {
-                let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
-                (l.split_whitespace().next().unwrap().to_string(), Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q))
-            })
-        })
-        .collect();
-    frames.sort_by(|a, b| a.0.cmp(&b.0));
+    let seq = sim_data::tum::load(&dir).unwrap();
+    let k = seq.camera.to_pb();
+    let frames: Vec<(String, Isometry3<f64>)> = seq.frames.into_iter().map(|f| (f.name, f.pose)).collect();
     let img = |i: usize| Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: std::fs::read(dir.join("rgb").join(format!("{}.png", frames[i].0))).unwrap() });
     let engine = Engine::new(Extractors::new(ModelPaths::new("/nonexistent")), 40_000_000);
     let ft = pb::FeatureType::Orb;

@@ -1,6 +1,6 @@
 // Shared TUM fr2_desk loader for tests and the `tum_eval` example (included, not a module tree).
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use opencv::core::Mat;
 use std::path::PathBuf;
 
@@ -81,31 +81,10 @@ impl Dataset {
         if !dir.join("groundtruth.txt").is_file() {
             return Ok(None);
         }
-        let mut kv = std::collections::HashMap::new();
-        for line in std::fs::read_to_string(dir.join("camera.txt"))?.lines() {
-            let t: Vec<&str> = line.split_whitespace().collect();
-            if t.len() >= 2 && !t[0].starts_with('#') {
-                let vals: Vec<f64> = t[1..].iter().filter_map(|s| s.parse().ok()).collect();
-                kv.insert(t[0].to_string(), vals);
-            }
-        }
-        let get = |k: &str| kv.get(k).and_then(|v| v.first().copied()).ok_or(format!("camera.txt: no {k}"));
-        let mut dist = [0.0; 5];
-        if let Some(d) = kv.get("dist") {
-            dist.iter_mut().zip(d).for_each(|(o, v)| *o = *v);
-        }
-        let cam = Intrinsics { fx: get("fx")?, fy: get("fy")?, cx: get("cx")?, cy: get("cy")?, dist };
-        let mut rows: Vec<(String, Isometry3<f64>)> = Vec::new();
-        for line in std::fs::read_to_string(dir.join("groundtruth.txt"))?.lines() {
-            let t: Vec<&str> = line.split_whitespace().collect();
-            if t.len() != 8 || t[0].starts_with('#') {
-                continue;
-            }
-            let v: Vec<f64> = t[1..].iter().map(|s| s.parse()).collect::<Result<_, _>>()?;
-            let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
-            rows.push((t[0].to_string(), Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)));
-        }
-        rows.sort_by(|a, b| a.0.cmp(&b.0));
+        let seq = sim_data::tum::load(&dir)?;
+        let c = seq.camera;
+        let cam = Intrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist: c.dist };
+        let rows: Vec<(String, Isometry3<f64>)> = seq.frames.into_iter().map(|f| (f.name, f.pose)).collect();
         let mut ds = Dataset { cam, names: vec![], grey: vec![], poses: vec![], width: 0, height: 0 };
         for (name, pose) in rows {
             let bytes = std::fs::read(dir.join("rgb").join(format!("{name}.png")))?;

@@ -12,8 +12,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use serde_json::{Value, json};
 use sim_geometry::camera::{Equirectangular, PinholeCamera};
 use sim_kit::convert::{rigid, rigid_to_pb};
@@ -34,40 +33,8 @@ struct Sequence {
 }
 
 fn load_sequence(dir: &Path) -> anyhow::Result<Sequence> {
-    let mut kv = std::collections::HashMap::new();
-    for line in std::fs::read_to_string(dir.join("camera.txt")).context("camera.txt")?.lines() {
-        let t: Vec<&str> = line.split_whitespace().collect();
-        if t.len() >= 2 && !t[0].starts_with('#') {
-            kv.insert(t[0].to_string(), t[1..].iter().filter_map(|s| s.parse::<f64>().ok()).collect::<Vec<_>>());
-        }
-    }
-    let get = |k: &str| kv.get(k).and_then(|v| v.first().copied()).with_context(|| format!("camera.txt: no {k}"));
-    let d = kv.get("dist").cloned().unwrap_or_default();
-    let dk = |i: usize| d.get(i).copied().unwrap_or(0.0);
-    let mut frames = Vec::new();
-    for line in std::fs::read_to_string(dir.join("groundtruth.txt")).context("groundtruth.txt")?.lines() {
-        let t: Vec<&str> = line.split_whitespace().collect();
-        if t.len() != 8 || t[0].starts_with('#') {
-            continue;
-        }
-        let v: Vec<f64> = t[1..].iter().map(|s| s.parse()).collect::<Result<_, _>>()?;
-        let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
-        frames.push((dir.join("rgb").join(format!("{}.png", t[0])), Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)));
-    }
-    frames.sort_by(|a, b| a.0.cmp(&b.0));
-    let first = std::fs::read(&frames.first().context("groundtruth.txt: no frames")?.0)?;
-    anyhow::ensure!(first.len() > 24, "not a PNG");
-    let size = (u32::from_be_bytes([first[16], first[17], first[18], first[19]]), u32::from_be_bytes([first[20], first[21], first[22], first[23]]));
-    let camera = pb::PinholeIntrinsics {
-        fx: get("fx")?,
-        fy: get("fy")?,
-        cx: get("cx")?,
-        cy: get("cy")?,
-        width: size.0,
-        height: size.1,
-        distortion: Some(pb::Distortion { k1: dk(0), k2: dk(1), p1: dk(2), p2: dk(3), k3: dk(4) }),
-    };
-    Ok(Sequence { camera, frames })
+    let seq = sim_data::tum::load(dir)?;
+    Ok(Sequence { camera: seq.camera.to_pb(), frames: seq.frames.into_iter().map(|f| (f.rgb, f.pose)).collect() })
 }
 
 fn png(data: Vec<u8>) -> Option<pb::EncodedImage> {
@@ -140,10 +107,10 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
     let orbit = bridge.trajectory(72);
 
     // 1. SSL: anchors from reference frames, queries localized by retrieval.
-    let data = std::env::var_os("SIM_DATA_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/data")).join("tum_fr2_desk");
+    let data = sim_data::find("tum_fr2_desk", "groundtruth.txt")?;
     let ssl_map = new_map(&mut ms, tok, site, "ssl", "SSL anchors").await?;
     let (mut errs, mut queries, mut good) = (Vec::new(), 0usize, 0usize);
-    let source = if data.join("groundtruth.txt").is_file() {
+    let source = if let Some(data) = data {
         let seq = load_sequence(&data)?;
         let refs: Vec<usize> = (0..seq.frames.len()).step_by(2).collect();
         let mut anchors = 0;
@@ -174,7 +141,7 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
         }
         "tum_fr2_desk"
     } else {
-        println!("  skipped: no data (using rendered scene) — {} not found", data.display());
+        println!("  skipped: no data (using rendered scene) — {} not found", sim_data::root().join("tum_fr2_desk").display());
         let cam = PinholeCamera::from_hfov(640, 480, 60.0);
         for i in [0usize, 2, 4] {
             rendered_anchor(&mut loc, tok, &ssl_map, &bridge.scene, &cam, &orbit[i], i as u64).await?;
