@@ -6,7 +6,7 @@
 //! frame is a query localized with the service's own retrieval. Last line: one
 //! JSON object with the figures.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -41,16 +41,6 @@ pub struct Args {
 }
 
 const TOKEN: &str = "bench-bootstrap-token";
-
-struct Dataset {
-    camera: pb::PinholeIntrinsics,
-    frames: Vec<(String, Isometry3<f64>)>,
-}
-
-fn load(dir: &Path) -> anyhow::Result<Dataset> {
-    let seq = sim_data::tum::load(dir)?;
-    Ok(Dataset { camera: seq.camera.to_pb(), frames: seq.frames.into_iter().map(|f| (f.name, f.pose)).collect() })
-}
 
 fn authed<T>(msg: T) -> Request<T> {
     let mut r = Request::new(msg);
@@ -106,7 +96,8 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         "xfeat" => pb::FeatureType::Xfeat,
         other => bail!("--features: orb, sift or xfeat, got {other:?}"),
     };
-    let ds = load(&args.dataset)?;
+    let ds = sim_data::tum::load(&args.dataset)?;
+    let camera = ds.camera.to_pb();
     if let Some(f) = &args.log {
         sim_kit::telemetry::init(sim_kit::telemetry::LogFormat::Human, f);
     }
@@ -123,29 +114,28 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let map = pb::Map { display_name: "tum".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
     let map = ms.create_map(authed(pb::CreateMapRequest { parent: "sites/bench".into(), map: Some(map), map_id: "tum".into(), request_id: String::new() })).await?.into_inner().name;
 
-    let rgb = |i: usize| std::fs::read(args.dataset.join("rgb").join(format!("{}.png", ds.frames[i].0)));
-    let depth_path = |i: usize| args.dataset.join("depth").join(format!("{}.png", ds.frames[i].0));
+    let rgb = |i: usize| std::fs::read(&ds.frames[i].rgb);
     let refs: Vec<usize> = (0..ds.frames.len()).step_by(2).collect();
     let t0 = Instant::now();
     let mut anchors = 0;
     for w in refs.windows(2) {
         let (i, j) = (w[0], w[1]);
-        let source = if depth_path(i).is_file() {
+        let source = if let Some(depth) = &ds.frames[i].depth {
             pb::create_anchor_request::Source::Rgbd(pb::RgbdView {
                 image: png(rgb(i)?),
                 depth: Some(pb::DepthImage {
                     encoding: pb::DepthEncoding::Png16 as i32,
-                    data: std::fs::read(depth_path(i))?,
-                    width: ds.camera.width,
-                    height: ds.camera.height,
+                    data: std::fs::read(depth)?,
+                    width: camera.width,
+                    height: camera.height,
                     units_per_metre: 5000.0,
                 }),
-                camera: Some(ds.camera.clone()),
-                reference_pose: rigid("c_r", "m_r", &ds.frames[i].1),
+                camera: Some(camera.clone()),
+                reference_pose: rigid("c_r", "m_r", &ds.frames[i].pose),
             })
         } else {
             let posed = |k: usize| -> anyhow::Result<pb::PosedImage> {
-                Ok(pb::PosedImage { image: png(rgb(k)?), camera: Some(ds.camera.clone()), pose: rigid("c_r", "m_r", &ds.frames[k].1) })
+                Ok(pb::PosedImage { image: png(rgb(k)?), camera: Some(camera.clone()), pose: rigid("c_r", "m_r", &ds.frames[k].pose) })
             };
             pb::create_anchor_request::Source::PosedImages(pb::PosedImages { images: vec![posed(i)?, posed(j)?] })
         };
@@ -167,7 +157,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             let req = pb::LocalizeRequest {
                 map: map.clone(),
                 image: png(rgb(q)?),
-                camera: Some(ds.camera.clone()),
+                camera: Some(camera.clone()),
                 local_pose: rigid("c_q", "m_q", &Isometry3::identity()),
                 feature_type: ft as i32,
                 ..Default::default()
@@ -187,7 +177,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             };
             localized += 1;
             let est = sim_kit::convert::rigid("query_pose", Some(pose))?.iso;
-            let gt = ds.frames[q].1;
+            let gt = ds.frames[q].pose;
             let dt = (est.translation.vector - gt.translation.vector).norm() * 100.0;
             let dr = (est.rotation.inverse() * gt.rotation).angle().to_degrees();
             good += usize::from(dt < 5.0 && dr < 5.0);

@@ -2,7 +2,6 @@
 //! frames as queries), through the engine. Skipped without data unless CI=true.
 #![allow(clippy::unwrap_used)]
 
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use nalgebra::Isometry3;
@@ -12,18 +11,13 @@ use sim_localization::extract::{Extractors, ModelPaths};
 use sim_localization::solve::{CandidateAnchor, SolveOptions, solve};
 use sim_proto::v1 as pb;
 
-fn data_dir() -> PathBuf {
-    std::env::var_os("SIM_DATA_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")))
-}
-
 #[test]
 fn tum_fr2_desk_orb_localizes_odd_frames() {
-    let dir = data_dir().join("tum_fr2_desk");
-    if !dir.join("groundtruth.txt").is_file() {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but no data at {}", dir.display());
+    // Under CI=true a missing data set is an error, never a skip.
+    let Some(dir) = sim_data::find("tum_fr2_desk", "groundtruth.txt").unwrap() else {
         println!("skipped: no data");
         return;
-    }
+    };
     let seq = sim_data::tum::load(&dir).unwrap();
     let k = seq.camera.to_pb();
     let frames: Vec<(String, Isometry3<f64>)> = seq.frames.into_iter().map(|f| (f.name, f.pose)).collect();

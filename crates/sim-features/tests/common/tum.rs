@@ -6,14 +6,12 @@ use std::path::PathBuf;
 
 /// Data root: `SIM_DATA_DIR`, else `<workspace>/../shared/data`.
 pub fn data_dir() -> PathBuf {
-    std::env::var_os("SIM_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")))
+    sim_data::root()
 }
 
 /// `true` when missing data must fail (CI).
 pub fn require_data() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true")
+    sim_data::ci()
 }
 
 /// The XFeat model, if present.

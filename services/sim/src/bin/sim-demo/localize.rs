@@ -10,7 +10,6 @@
 //!   bridge localized against RGB-D anchors; its pose error against the exact
 //!   rendering pose.
 
-use std::path::{Path, PathBuf};
 
 use nalgebra::Isometry3;
 use serde_json::{Value, json};
@@ -25,17 +24,6 @@ use tonic::transport::Channel;
 use crate::{authed, png_rgb};
 
 type Loc = LocalizationServiceClient<Channel>;
-
-/// A posed image sequence in the layout of `shared/README.md`.
-struct Sequence {
-    camera: pb::PinholeIntrinsics,
-    frames: Vec<(PathBuf, Isometry3<f64>)>,
-}
-
-fn load_sequence(dir: &Path) -> anyhow::Result<Sequence> {
-    let seq = sim_data::tum::load(dir)?;
-    Ok(Sequence { camera: seq.camera.to_pb(), frames: seq.frames.into_iter().map(|f| (f.rgb, f.pose)).collect() })
-}
 
 fn png(data: Vec<u8>) -> Option<pb::EncodedImage> {
     Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data })
@@ -111,12 +99,13 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
     let ssl_map = new_map(&mut ms, tok, site, "ssl", "SSL anchors").await?;
     let (mut errs, mut queries, mut good) = (Vec::new(), 0usize, 0usize);
     let source = if let Some(data) = data {
-        let seq = load_sequence(&data)?;
+        let seq = sim_data::tum::load(&data)?;
+        let camera = seq.camera.to_pb();
         let refs: Vec<usize> = (0..seq.frames.len()).step_by(2).collect();
         let mut anchors = 0;
         for w in refs.windows(2) {
             let posed = |i: usize| -> anyhow::Result<pb::PosedImage> {
-                Ok(pb::PosedImage { image: png(std::fs::read(&seq.frames[i].0)?), camera: Some(seq.camera.clone()), pose: Some(rigid_to_pb("c_r", "m_r", &seq.frames[i].1)) })
+                Ok(pb::PosedImage { image: png(std::fs::read(&seq.frames[i].rgb)?), camera: Some(camera.clone()), pose: Some(rigid_to_pb("c_r", "m_r", &seq.frames[i].pose)) })
             };
             let source = pb::create_anchor_request::Source::PosedImages(pb::PosedImages { images: vec![posed(w[0])?, posed(w[1])?] });
             let req = pb::CreateAnchorRequest { parent: ssl_map.clone(), source: Some(source), ..Default::default() };
@@ -128,10 +117,10 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
         println!("  {anchors} anchors from TUM fr2_desk reference frames (even frames, triangulated with ground-truth poses)");
         for q in (1..seq.frames.len()).step_by(2) {
             queries += 1;
-            let (pose, r) = localize(&mut loc, tok, &ssl_map, std::fs::read(&seq.frames[q].0)?, &seq.camera).await?;
+            let (pose, r) = localize(&mut loc, tok, &ssl_map, std::fs::read(&seq.frames[q].rgb)?, &camera).await?;
             match pose {
                 Some(p) => {
-                    let (dt, dr) = err(&p, &seq.frames[q].1);
+                    let (dt, dr) = err(&p, &seq.frames[q].pose);
                     good += usize::from(dt < 5.0 && dr < 5.0);
                     errs.push((dt, dr));
                     println!("  query frame {q:>2}: {dt:5.2} cm {dr:5.2}° vs ground truth ({} inliers, {} anchors)", r.inlier_count, r.anchors_used.len());
