@@ -9,9 +9,9 @@ use clap::Parser;
 use sim_proto::v1 as pb;
 use sim_proto::v1::admin_service_client::AdminServiceClient;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
+use tonic::Request;
 use tonic::metadata::MetadataValue;
 use tonic::transport::Channel;
-use tonic::Request;
 
 /// Admin URL used to create per-run databases.
 pub fn admin_url() -> String {
@@ -144,7 +144,9 @@ pub async fn site(sb: &Sandbox, id: &str) -> pb::Site {
 pub fn square(x: f64, z: f64, s: f64) -> pb::annotation::Geometry {
     pb::annotation::Geometry::Boundary(pb::Polygon3 {
         frame: "m_r".into(),
-        exterior: Some(pb::Ring3 { points: vec![v(x, 0.0, z), v(x + s, 0.0, z), v(x + s, 0.0, z + s), v(x, 0.0, z + s)] }),
+        exterior: Some(pb::Ring3 {
+            points: vec![v(x, 0.0, z), v(x + s, 0.0, z), v(x + s, 0.0, z + s), v(x, 0.0, z + s)],
+        }),
         holes: vec![],
     })
 }

@@ -72,7 +72,10 @@ pub fn outbound(h: pb::Hello) -> (mpsc::Sender<pb::JoinRequest>, ReceiverStream<
 }
 
 /// Waits for the snapshot; the status if the stream was refused.
-pub async fn peer(tx: mpsc::Sender<pb::JoinRequest>, resp: Result<Response<Streaming<pb::JoinResponse>>, Status>) -> Result<Peer, Status> {
+pub async fn peer(
+    tx: mpsc::Sender<pb::JoinRequest>,
+    resp: Result<Response<Streaming<pb::JoinResponse>>, Status>,
+) -> Result<Peer, Status> {
     let mut rx = resp?.into_inner();
     let first = tokio::time::timeout(WAIT, rx.message()).await.expect("no first message")?;
     match first.and_then(|m| m.message) {

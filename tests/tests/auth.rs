@@ -37,11 +37,18 @@ async fn enforced(mode: &str) {
     assert_eq!(err.code(), Code::PermissionDenied, "{err:?}");
     // Role: an inspector may not create sites or tokens.
     let err = ms
-        .create_site(authed(&tok, pb::CreateSiteRequest { site: Some(pb::Site::default()), site_id: "x".into(), request_id: String::new() }))
+        .create_site(authed(
+            &tok,
+            pb::CreateSiteRequest { site: Some(pb::Site::default()), site_id: "x".into(), request_id: String::new() },
+        ))
         .await
         .unwrap_err();
     assert_eq!(err.code(), Code::PermissionDenied);
-    let err = sb.admin().create_token(authed(&tok, pb::CreateTokenRequest { token: Some(pb::Token::default()) })).await.unwrap_err();
+    let err = sb
+        .admin()
+        .create_token(authed(&tok, pb::CreateTokenRequest { token: Some(pb::Token::default()) }))
+        .await
+        .unwrap_err();
     assert_eq!(err.code(), Code::PermissionDenied);
     // Listing sites shows only the token's sites.
     let sites = ms.list_sites(authed(&tok, pb::ListSitesRequest::default())).await.unwrap().into_inner();

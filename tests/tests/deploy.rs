@@ -80,7 +80,10 @@ fn known_env_names() -> Vec<String> {
 fn docs(path: &std::path::Path) -> Vec<serde_yaml_ng::Value> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_yaml_ng::Deserializer::from_str(&text)
-        .map(|d| <serde_yaml_ng::Value as serde::Deserialize>::deserialize(d).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .map(|d| {
+            <serde_yaml_ng::Value as serde::Deserialize>::deserialize(d)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        })
         .filter(|v| !v.is_null())
         .collect()
 }
@@ -93,7 +96,8 @@ fn s<'a>(v: &'a serde_yaml_ng::Value, path: &[&str]) -> &'a serde_yaml_ng::Value
 fn kubernetes_manifests_are_consistent() {
     let dir = root().join("deploy/kubernetes");
     let kust = &docs(&dir.join("kustomization.yaml"))[0];
-    let images: Vec<&str> = kust["images"].as_sequence().expect("images").iter().filter_map(|i| i["name"].as_str()).collect();
+    let images: Vec<&str> =
+        kust["images"].as_sequence().expect("images").iter().filter_map(|i| i["name"].as_str()).collect();
     let mut all = Vec::new();
     for r in kust["resources"].as_sequence().expect("resources") {
         all.extend(docs(&dir.join(r.as_str().expect("resource path"))));
@@ -118,17 +122,32 @@ fn kubernetes_manifests_are_consistent() {
     for d in &deployments {
         let name = d["metadata"]["name"].as_str().unwrap();
         let pod = s(d, &["spec", "template"]);
-        assert_eq!(s(d, &["spec", "selector", "matchLabels"]), &pod["metadata"]["labels"]["app.kubernetes.io/name"].as_str().map(|n| {
-            let mut m = serde_yaml_ng::Mapping::new();
-            m.insert("app.kubernetes.io/name".into(), n.into());
-            serde_yaml_ng::Value::Mapping(m)
-        }).unwrap(), "{name}: selector matches the pod labels");
-        assert_eq!(s(pod, &["spec", "securityContext", "runAsNonRoot"]).as_bool(), Some(true), "{name} runs as non-root");
+        assert_eq!(
+            s(d, &["spec", "selector", "matchLabels"]),
+            &pod["metadata"]["labels"]["app.kubernetes.io/name"]
+                .as_str()
+                .map(|n| {
+                    let mut m = serde_yaml_ng::Mapping::new();
+                    m.insert("app.kubernetes.io/name".into(), n.into());
+                    serde_yaml_ng::Value::Mapping(m)
+                })
+                .unwrap(),
+            "{name}: selector matches the pod labels"
+        );
+        assert_eq!(
+            s(pod, &["spec", "securityContext", "runAsNonRoot"]).as_bool(),
+            Some(true),
+            "{name} runs as non-root"
+        );
         let c = &pod["spec"]["containers"][0];
         assert!(images.contains(&c["image"].as_str().unwrap()), "{name}: image listed in the kustomization");
         let port = c["ports"][0]["containerPort"].as_u64().expect("container port");
         for probe in ["readinessProbe", "livenessProbe"] {
-            assert_eq!(c[probe]["grpc"]["port"].as_u64(), Some(port), "{name}: {probe} checks grpc.health.v1 on the serving port");
+            assert_eq!(
+                c[probe]["grpc"]["port"].as_u64(),
+                Some(port),
+                "{name}: {probe} checks grpc.health.v1 on the serving port"
+            );
         }
         assert!(c["resources"]["requests"]["memory"].is_string(), "{name}: memory request");
         for e in c["env"].as_sequence().map(Vec::as_slice).unwrap_or_default() {

@@ -49,48 +49,76 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
     site(&sb, SITE).await;
     let mut ms = sb.map_store();
     let map = ms
-        .create_map(authed(BOOTSTRAP, pb::CreateMapRequest {
-            parent: format!("sites/{SITE}"),
-            map: Some(pb::Map { display_name: "slam".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() }),
-            map_id: "main".into(),
-            request_id: String::new(),
-        }))
+        .create_map(authed(
+            BOOTSTRAP,
+            pb::CreateMapRequest {
+                parent: format!("sites/{SITE}"),
+                map: Some(pb::Map {
+                    display_name: "slam".into(),
+                    kind: pb::MapKind::PointCloud as i32,
+                    frame: "m_r".into(),
+                    ..Default::default()
+                }),
+                map_id: "main".into(),
+                request_id: String::new(),
+            },
+        ))
         .await
         .unwrap()
         .into_inner();
-    ms.create_structure(authed(BOOTSTRAP, pb::CreateStructureRequest {
-        parent: format!("sites/{SITE}"),
-        structure: Some(pb::Structure { display_name: "bridge".into(), structure_type: "bridge".into(), ..Default::default() }),
-        structure_id: "bridge".into(),
-        request_id: String::new(),
-    }))
+    ms.create_structure(authed(
+        BOOTSTRAP,
+        pb::CreateStructureRequest {
+            parent: format!("sites/{SITE}"),
+            structure: Some(pb::Structure {
+                display_name: "bridge".into(),
+                structure_type: "bridge".into(),
+                ..Default::default()
+            }),
+            structure_id: "bridge".into(),
+            request_id: String::new(),
+        },
+    ))
     .await
     .unwrap();
-    ms.create_inspection(authed(BOOTSTRAP, pb::CreateInspectionRequest {
-        parent: format!("sites/{SITE}"),
-        inspection: Some(pb::Inspection {
-            structure: format!("sites/{SITE}/structures/bridge"),
-            map: map.name.clone(),
-            display_name: "visit".into(),
-            ..Default::default()
-        }),
-        inspection_id: "visit".into(),
-        request_id: String::new(),
-    }))
+    ms.create_inspection(authed(
+        BOOTSTRAP,
+        pb::CreateInspectionRequest {
+            parent: format!("sites/{SITE}"),
+            inspection: Some(pb::Inspection {
+                structure: format!("sites/{SITE}/structures/bridge"),
+                map: map.name.clone(),
+                display_name: "visit".into(),
+                ..Default::default()
+            }),
+            inspection_id: "visit".into(),
+            request_id: String::new(),
+        },
+    ))
     .await
     .unwrap();
 
     // Two RGB-D anchors of the rendered bridge (synthetic, exact poses).
-    let bridge = sim_scene::library::bridge_abutment_with(&sim_scene::library::BridgeConfig { use_photos: false, ..Default::default() }).unwrap();
+    let bridge = sim_scene::library::bridge_abutment_with(&sim_scene::library::BridgeConfig {
+        use_photos: false,
+        ..Default::default()
+    })
+    .unwrap();
     let orbit = bridge.trajectory(72);
     let cam = PinholeCamera::from_hfov(640, 480, 60.0);
     let mut loc = LocalizationServiceClient::new(sb.channel.clone());
     let mut anchors = Vec::new();
     for (i, pose) in [&orbit[0], &orbit[2]].into_iter().enumerate() {
-        let opts = RenderOptions { noise: Some(SensorNoise { rgb_sigma: 2.0, depth_sigma_m: 0.01, seed: i as u64 }), ..Default::default() };
+        let opts = RenderOptions {
+            noise: Some(SensorNoise { rgb_sigma: 2.0, depth_sigma_m: 0.01, seed: i as u64 }),
+            ..Default::default()
+        };
         let f = render_pinhole(&bridge.scene, &cam, pose, &opts);
         let view = pb::RgbdView {
-            image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_rgb(&f.rgb, f.width, f.height) }),
+            image: Some(pb::EncodedImage {
+                encoding: pb::ImageEncoding::Png as i32,
+                data: png_rgb(&f.rgb, f.width, f.height),
+            }),
             depth: Some(pb::DepthImage {
                 encoding: pb::DepthEncoding::RawF32Le as i32,
                 data: f.depth_m.iter().flat_map(|d| d.to_le_bytes()).collect(),
@@ -101,17 +129,27 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
             camera: Some(intrinsics(&cam)),
             reference_pose: Some(convert::rigid_to_pb("c_r", "m_r", pose)),
         };
-        let req = pb::CreateAnchorRequest { parent: map.name.clone(), source: Some(pb::create_anchor_request::Source::Rgbd(view)), ..Default::default() };
+        let req = pb::CreateAnchorRequest {
+            parent: map.name.clone(),
+            source: Some(pb::create_anchor_request::Source::Rgbd(view)),
+            ..Default::default()
+        };
         anchors.push(loc.create_anchor(authed(BOOTSTRAP, req)).await.unwrap().into_inner());
     }
 
     // The headset localizes: its camera at T_cq^mq in its own map m_q.
-    let t_cq_mq = Isometry3::from_parts(Translation3::new(0.4, -0.2, 1.1), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3));
+    let t_cq_mq = Isometry3::from_parts(
+        Translation3::new(0.4, -0.2, 1.1),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+    );
     let f = render_pinhole(&bridge.scene, &cam, &orbit[1], &RenderOptions::default());
     let req = pb::LocalizeRequest {
         map: map.name.clone(),
         device_id: "mr-1".into(),
-        image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_rgb(&f.rgb, f.width, f.height) }),
+        image: Some(pb::EncodedImage {
+            encoding: pb::ImageEncoding::Png as i32,
+            data: png_rgb(&f.rgb, f.width, f.height),
+        }),
         camera: Some(intrinsics(&cam)),
         local_pose: Some(convert::rigid_to_pb("c_q", "m_q", &t_cq_mq)),
         ..Default::default()
@@ -125,12 +163,19 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
     let mut vr = join(&sb, BOOTSTRAP, "vr-1", "m_r", "").await;
 
     // Loop closure: the robot's map is corrected by a rigid shift of both anchors.
-    let shift = Isometry3::from_parts(Translation3::new(0.25, -0.1, 0.05), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.02));
+    let shift = Isometry3::from_parts(
+        Translation3::new(0.25, -0.1, 0.05),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.02),
+    );
     let updates = anchors
         .iter()
         .map(|a| pb::AnchorPoseUpdate {
             anchor: a.name.clone(),
-            reference_pose: Some(convert::rigid_to_pb("c_r", "m_r", &(shift * iso_of(a.reference_pose.as_ref().unwrap())))),
+            reference_pose: Some(convert::rigid_to_pb(
+                "c_r",
+                "m_r",
+                &(shift * iso_of(a.reference_pose.as_ref().unwrap())),
+            )),
         })
         .collect();
     let out = loc
@@ -146,10 +191,15 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
     assert!((t_new.translation.vector - expect.translation.vector).norm() < 1e-6, "{t_new:?} vs {expect:?}");
 
     // The session moves mr-1 to the new alignment; vr-1 is told and sees its head there.
-    let sup = mr.until("alignment superseded", |m| if let Out::AlignmentSuperseded(s) = m { Some(s) } else { None }).await;
-    assert_eq!((sup.old_alignment.as_str(), sup.new_alignment.as_str()), (r.alignment_name.as_str(), new_name.as_str()));
+    let sup =
+        mr.until("alignment superseded", |m| if let Out::AlignmentSuperseded(s) = m { Some(s) } else { None }).await;
+    assert_eq!(
+        (sup.old_alignment.as_str(), sup.new_alignment.as_str()),
+        (r.alignment_name.as_str(), new_name.as_str())
+    );
     mr.until("snapshot in the new frame", |m| matches!(m, Out::Snapshot(s) if s.aligned).then_some(())).await;
-    vr.until("mr-1 realigned", |m| matches!(m, Out::AlignmentChanged(a) if a.participant_id == "mr-1").then_some(())).await;
+    vr.until("mr-1 realigned", |m| matches!(m, Out::AlignmentChanged(a) if a.participant_id == "mr-1").then_some(()))
+        .await;
     // Poses are a latest-wins stream: mr-1 keeps sending, as a headset does.
     let head = Isometry3::translation(0.0, 0.0, 1.7);
     let sample = pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q", &head)), ..Default::default() };
@@ -164,7 +214,9 @@ async fn loop_closure_moves_live_participants_to_the_recomputed_alignment() {
     });
     let seen = vr
         .until("mr-1 head", |m| match m {
-            Out::Poses(b) => b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head),
+            Out::Poses(b) => {
+                b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head)
+            }
             _ => None,
         })
         .await;

@@ -34,12 +34,20 @@ fn wall(z: f32) -> Vec<u8> {
 
 async fn create_map(sb: &Sandbox, site: &str, id: &str) -> pb::Map {
     sb.map_store()
-        .create_map(authed(BOOTSTRAP, pb::CreateMapRequest {
-            parent: format!("sites/{site}"),
-            map: Some(pb::Map { display_name: id.into(), kind: pb::MapKind::Mesh as i32, frame: "m_r".into(), ..Default::default() }),
-            map_id: id.into(),
-            request_id: String::new(),
-        }))
+        .create_map(authed(
+            BOOTSTRAP,
+            pb::CreateMapRequest {
+                parent: format!("sites/{site}"),
+                map: Some(pb::Map {
+                    display_name: id.into(),
+                    kind: pb::MapKind::Mesh as i32,
+                    frame: "m_r".into(),
+                    ..Default::default()
+                }),
+                map_id: id.into(),
+                request_id: String::new(),
+            },
+        ))
         .await
         .unwrap()
         .into_inner()
@@ -63,8 +71,18 @@ async fn upload(sb: &Sandbox, map: &str, id: &str, media_type: &str, data: Vec<u
 fn request(map: &str, to_frame: &str) -> pb::MeasureRequest {
     let pt = |x: f64, y: f64| pb::Point2 { x, y };
     pb::MeasureRequest {
-        boundary: Some(pb::Polygon2 { points: vec![pt(270.0, 190.0), pt(370.0, 190.0), pt(370.0, 290.0), pt(270.0, 290.0)] }),
-        camera: Some(pb::PinholeIntrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0, width: 640, height: 480, distortion: None }),
+        boundary: Some(pb::Polygon2 {
+            points: vec![pt(270.0, 190.0), pt(370.0, 190.0), pt(370.0, 290.0), pt(270.0, 290.0)],
+        }),
+        camera: Some(pb::PinholeIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 320.0,
+            cy: 240.0,
+            width: 640,
+            height: 480,
+            distortion: None,
+        }),
         camera_pose: Some(pb::RigidTransform {
             from_frame: "c".into(),
             to_frame: to_frame.into(),

@@ -5,14 +5,14 @@ use sim_proto::v1::localization_service_client::LocalizationServiceClient;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
 use sim_tests::*;
 use tokio_stream::StreamExt;
-use tonic::transport::Channel;
 use tonic::Code;
-use tonic_health::pb::health_client::HealthClient;
+use tonic::transport::Channel;
 use tonic_health::pb::HealthCheckRequest;
+use tonic_health::pb::health_client::HealthClient;
+use tonic_reflection::pb::v1::ServerReflectionRequest;
 use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
 use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
 use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
-use tonic_reflection::pb::v1::ServerReflectionRequest;
 
 const API: [&str; 5] = [
     "sim.v1.MapStoreService",
@@ -54,10 +54,15 @@ async fn every_server_answers_health_and_the_gateway_reflects_every_service() {
     }
 
     let mut refl = ServerReflectionClient::new(sb.channel.clone());
-    let req = ServerReflectionRequest { host: String::new(), message_request: Some(MessageRequest::ListServices(String::new())) };
+    let req = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
     let mut stream = refl.server_reflection_info(tokio_stream::iter(vec![req])).await.unwrap().into_inner();
     let resp = stream.next().await.unwrap().unwrap();
-    let Some(MessageResponse::ListServicesResponse(list)) = resp.message_response else { panic!("unexpected {resp:?}") };
+    let Some(MessageResponse::ListServicesResponse(list)) = resp.message_response else {
+        panic!("unexpected {resp:?}")
+    };
     let names: Vec<_> = list.service.iter().map(|s| s.name.as_str()).collect();
     for s in API.iter().chain(["grpc.health.v1.Health"].iter()) {
         assert!(names.contains(s), "reflection lists {s}: {names:?}");
@@ -68,9 +73,9 @@ async fn every_server_answers_health_and_the_gateway_reflects_every_service() {
 fn png_1x1() -> Vec<u8> {
     // A valid 1x1 grey PNG.
     vec![
-        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0, 0, 0, 13, 0x49, 0x48, 0x44, 0x52, 0, 0, 0, 1, 0, 0, 0, 1, 8, 0, 0, 0, 0, 0x3A,
-        0x7E, 0x9B, 0x55, 0, 0, 0, 10, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x60, 0, 0, 0, 2, 0, 1, 0x48, 0xAF, 0xA4, 0x71, 0, 0, 0,
-        0, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
+        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0, 0, 0, 13, 0x49, 0x48, 0x44, 0x52, 0, 0, 0, 1, 0, 0, 0, 1, 8,
+        0, 0, 0, 0, 0x3A, 0x7E, 0x9B, 0x55, 0, 0, 0, 10, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x60, 0, 0, 0, 2, 0,
+        1, 0x48, 0xAF, 0xA4, 0x71, 0, 0, 0, 0, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
     ]
 }
 
@@ -118,12 +123,32 @@ async fn bad_input(mode: &str) {
     let mut ms = sb.map_store();
     let mut loc = LocalizationServiceClient::new(sb.channel.clone());
     // Malformed resource names.
-    check(ms.get_site(authed(BOOTSTRAP, pb::GetSiteRequest { name: "site/s1".into() })).await, Code::InvalidArgument, "name");
-    check(ms.get_site(authed(BOOTSTRAP, pb::GetSiteRequest { name: "sites/S_1".into() })).await, Code::InvalidArgument, "S_1");
+    check(
+        ms.get_site(authed(BOOTSTRAP, pb::GetSiteRequest { name: "site/s1".into() })).await,
+        Code::InvalidArgument,
+        "name",
+    );
+    check(
+        ms.get_site(authed(BOOTSTRAP, pb::GetSiteRequest { name: "sites/S_1".into() })).await,
+        Code::InvalidArgument,
+        "S_1",
+    );
     // Non-unit quaternion, NaN, empty image, unknown enum value.
-    check(loc.localize(authed(BOOTSTRAP, localize(png_1x1(), 1.5, "sites/s1/maps/m"))).await, Code::InvalidArgument, "unit quaternion");
-    check(loc.localize(authed(BOOTSTRAP, localize(png_1x1(), f64::NAN, "sites/s1/maps/m"))).await, Code::InvalidArgument, "finite");
-    check(loc.localize(authed(BOOTSTRAP, localize(vec![], 1.0, "sites/s1/maps/m"))).await, Code::InvalidArgument, "empty");
+    check(
+        loc.localize(authed(BOOTSTRAP, localize(png_1x1(), 1.5, "sites/s1/maps/m"))).await,
+        Code::InvalidArgument,
+        "unit quaternion",
+    );
+    check(
+        loc.localize(authed(BOOTSTRAP, localize(png_1x1(), f64::NAN, "sites/s1/maps/m"))).await,
+        Code::InvalidArgument,
+        "finite",
+    );
+    check(
+        loc.localize(authed(BOOTSTRAP, localize(vec![], 1.0, "sites/s1/maps/m"))).await,
+        Code::InvalidArgument,
+        "empty",
+    );
     let mut bad_enum = localize(png_1x1(), 1.0, "sites/s1/maps/m");
     bad_enum.feature_type = 42;
     check(loc.localize(authed(BOOTSTRAP, bad_enum)).await, Code::InvalidArgument, "42");
@@ -139,7 +164,11 @@ async fn bad_input(mode: &str) {
     };
     check(ms.create_annotation(authed(BOOTSTRAP, nan_site)).await, Code::InvalidArgument, "finite");
     // Over the 1 MiB message limit: RESOURCE_EXHAUSTED, through the gateway.
-    check(loc.localize(authed(BOOTSTRAP, localize(vec![7u8; 2 << 20], 1.0, "sites/s1/maps/m"))).await, Code::ResourceExhausted, "too large");
+    check(
+        loc.localize(authed(BOOTSTRAP, localize(vec![7u8; 2 << 20], 1.0, "sites/s1/maps/m"))).await,
+        Code::ResourceExhausted,
+        "too large",
+    );
     sb.stop().await;
 }
 
@@ -157,7 +186,10 @@ async fn vision_rpcs_answer_for_real_through_the_gateway() {
     let mut seg = SegmentationServiceClient::new(sb.channel.clone());
     let req = pb::SegmentRequest {
         image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_1x1() }),
-        seeds: vec![pb::Seed { label: pb::SeedLabel::Positive as i32, position: Some(pb::seed::Position::Pixel(pb::Point2 { x: 0.0, y: 0.0 })) }],
+        seeds: vec![pb::Seed {
+            label: pb::SeedLabel::Positive as i32,
+            position: Some(pb::seed::Position::Pixel(pb::Point2 { x: 0.0, y: 0.0 })),
+        }],
         ..Default::default()
     };
     let resp = seg.segment(authed(BOOTSTRAP, req)).await.unwrap().into_inner();

@@ -15,8 +15,8 @@ use sim_proto::v1::join_response::Message as Out;
 use sim_proto::v1::session_service_client::SessionServiceClient;
 use sim_tests::session::{self, iso_of, join, outbound, peer};
 use sim_tests::*;
-use tonic::transport::Channel;
 use tonic::Code;
+use tonic::transport::Channel;
 
 const SITE: &str = "bridge-s";
 const INSPECTION: &str = "sites/bridge-s/inspections/visit-1";
@@ -56,18 +56,21 @@ struct World {
 async fn alignment(sb: &Sandbox, tok: &str, id: &str, from: &str, t: &Isometry3<f64>) -> String {
     let a = sb
         .map_store()
-        .create_alignment(authed(tok, pb::CreateAlignmentRequest {
-            parent: format!("sites/{SITE}"),
-            alignment: Some(pb::Alignment {
-                map: format!("sites/{SITE}/maps/main"),
-                device_id: id.into(),
-                transform: Some(convert::rigid_to_pb(from, "m_r", t)),
-                inlier_count: 120,
-                ..Default::default()
-            }),
-            alignment_id: id.into(),
-            request_id: String::new(),
-        }))
+        .create_alignment(authed(
+            tok,
+            pb::CreateAlignmentRequest {
+                parent: format!("sites/{SITE}"),
+                alignment: Some(pb::Alignment {
+                    map: format!("sites/{SITE}/maps/main"),
+                    device_id: id.into(),
+                    transform: Some(convert::rigid_to_pb(from, "m_r", t)),
+                    inlier_count: 120,
+                    ..Default::default()
+                }),
+                alignment_id: id.into(),
+                request_id: String::new(),
+            },
+        ))
         .await
         .unwrap()
         .into_inner();
@@ -79,37 +82,55 @@ async fn alignment(sb: &Sandbox, tok: &str, id: &str, from: &str, t: &Isometry3<
 async fn world(sb: &Sandbox) -> World {
     site(sb, SITE).await;
     let mut ms = sb.map_store();
-    ms.create_structure(authed(BOOTSTRAP, pb::CreateStructureRequest {
-        parent: format!("sites/{SITE}"),
-        structure: Some(pb::Structure { display_name: "bridge".into(), structure_type: "bridge".into(), ..Default::default() }),
-        structure_id: "bridge".into(),
-        request_id: String::new(),
-    }))
+    ms.create_structure(authed(
+        BOOTSTRAP,
+        pb::CreateStructureRequest {
+            parent: format!("sites/{SITE}"),
+            structure: Some(pb::Structure {
+                display_name: "bridge".into(),
+                structure_type: "bridge".into(),
+                ..Default::default()
+            }),
+            structure_id: "bridge".into(),
+            request_id: String::new(),
+        },
+    ))
     .await
     .unwrap();
-    ms.create_map(authed(BOOTSTRAP, pb::CreateMapRequest {
-        parent: format!("sites/{SITE}"),
-        map: Some(pb::Map { display_name: "slam".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() }),
-        map_id: "main".into(),
-        request_id: String::new(),
-    }))
+    ms.create_map(authed(
+        BOOTSTRAP,
+        pb::CreateMapRequest {
+            parent: format!("sites/{SITE}"),
+            map: Some(pb::Map {
+                display_name: "slam".into(),
+                kind: pb::MapKind::PointCloud as i32,
+                frame: "m_r".into(),
+                ..Default::default()
+            }),
+            map_id: "main".into(),
+            request_id: String::new(),
+        },
+    ))
     .await
     .unwrap();
     let mr = sb.token(pb::Role::Inspector, &[SITE]).await;
     let vr = sb.token(pb::Role::RemoteExpert, &[SITE]).await;
     let robot = sb.token(pb::Role::Robot, &[SITE]).await;
     let insp = ms
-        .create_inspection(authed(&mr, pb::CreateInspectionRequest {
-            parent: format!("sites/{SITE}"),
-            inspection: Some(pb::Inspection {
-                structure: format!("sites/{SITE}/structures/bridge"),
-                map: format!("sites/{SITE}/maps/main"),
-                display_name: "visit".into(),
-                ..Default::default()
-            }),
-            inspection_id: "visit-1".into(),
-            request_id: String::new(),
-        }))
+        .create_inspection(authed(
+            &mr,
+            pb::CreateInspectionRequest {
+                parent: format!("sites/{SITE}"),
+                inspection: Some(pb::Inspection {
+                    structure: format!("sites/{SITE}/structures/bridge"),
+                    map: format!("sites/{SITE}/maps/main"),
+                    display_name: "visit".into(),
+                    ..Default::default()
+                }),
+                inspection_id: "visit-1".into(),
+                request_id: String::new(),
+            },
+        ))
         .await
         .unwrap()
         .into_inner();
@@ -119,17 +140,20 @@ async fn world(sb: &Sandbox) -> World {
     let tr = iso([4.0, 1.0, 0.0], [0.0, 0.0, 1.0], -1.1);
     // The map store validates frames: an alignment into another frame is refused.
     let bad = ms
-        .create_alignment(authed(&mr, pb::CreateAlignmentRequest {
-            parent: format!("sites/{SITE}"),
-            alignment: Some(pb::Alignment {
-                map: format!("sites/{SITE}/maps/main"),
-                device_id: "x".into(),
-                transform: Some(convert::rigid_to_pb("m_q1", "m_other", &t1)),
-                ..Default::default()
-            }),
-            alignment_id: String::new(),
-            request_id: String::new(),
-        }))
+        .create_alignment(authed(
+            &mr,
+            pb::CreateAlignmentRequest {
+                parent: format!("sites/{SITE}"),
+                alignment: Some(pb::Alignment {
+                    map: format!("sites/{SITE}/maps/main"),
+                    device_id: "x".into(),
+                    transform: Some(convert::rigid_to_pb("m_q1", "m_other", &t1)),
+                    ..Default::default()
+                }),
+                alignment_id: String::new(),
+                request_id: String::new(),
+            },
+        ))
         .await
         .unwrap_err();
     assert_eq!(bad.code(), Code::InvalidArgument, "{bad:?}");
@@ -160,8 +184,14 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
     for p in [&mr1, &mr2, &vr] {
         assert!(p.snapshot.aligned, "{:?}", p.snapshot);
     }
-    mr2.until("vr joined (mr-2)", |m| matches!(m, Out::ParticipantJoined(p) if p.participant_id == "vr-1").then_some(())).await;
-    mr1.until("vr joined (mr-1)", |m| matches!(m, Out::ParticipantJoined(p) if p.participant_id == "vr-1").then_some(())).await;
+    mr2.until("vr joined (mr-2)", |m| {
+        matches!(m, Out::ParticipantJoined(p) if p.participant_id == "vr-1").then_some(())
+    })
+    .await;
+    mr1.until("vr joined (mr-1)", |m| {
+        matches!(m, Out::ParticipantJoined(p) if p.participant_id == "vr-1").then_some(())
+    })
+    .await;
 
     let p_r = Point3::new(2.0, 1.0, 0.5);
     let ann = pb::Annotation {
@@ -186,7 +216,10 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
     let a2 = mr2.until("annotation at mr-2", created).await;
     assert_eq!((a1.name.as_str(), a2.name.as_str()), (name.as_str(), name.as_str()));
     let (q1, q2) = (point_of(&a1), point_of(&a2));
-    assert!((q1 - p_r).norm() > 0.1 && (q2 - p_r).norm() > 0.1, "the MR users must receive it in their own frames, not in m_r");
+    assert!(
+        (q1 - p_r).norm() > 0.1 && (q2 - p_r).norm() > 0.1,
+        "the MR users must receive it in their own frames, not in m_r"
+    );
     assert!((w.t1 * q1 - p_r).norm() < TOL, "mr-1: {q1} does not map to {p_r}");
     assert!((w.t2 * q2 - p_r).norm() < TOL, "mr-2: {q2} does not map to {p_r}");
     assert!((w.t1 * q1 - w.t2 * q2).norm() < TOL, "the MR users see different physical points");
@@ -199,9 +232,13 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
         ..Default::default()
     };
     mr1.send(In::Pose(sample)).await;
-    let from = |id: &'static str| move |m: Out| match m {
-        Out::Poses(b) => b.poses.into_iter().find(|p| p.participant_id == id).and_then(|p| p.pose).and_then(|s| s.head),
-        _ => None,
+    let from = |id: &'static str| {
+        move |m: Out| match m {
+            Out::Poses(b) => {
+                b.poses.into_iter().find(|p| p.participant_id == id).and_then(|p| p.pose).and_then(|s| s.head)
+            }
+            _ => None,
+        }
     };
     let at2 = mr2.until("mr-1 pose at mr-2", from("mr-1")).await;
     assert_eq!(at2.to_frame, "m_q2");
@@ -210,7 +247,11 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
     assert_eq!(at_vr.to_frame, "m_r");
     assert!(close(&iso_of(&at_vr), &(w.t1 * head1)));
     let head2 = iso([-0.5, 1.7, 0.1], [1.0, 0.0, 0.0], -0.3);
-    mr2.send(In::Pose(pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q2", &head2)), ..Default::default() })).await;
+    mr2.send(In::Pose(pb::PoseSample {
+        head: Some(convert::rigid_to_pb("head", "m_q2", &head2)),
+        ..Default::default()
+    }))
+    .await;
     let at1 = mr1.until("mr-2 pose at mr-1", from("mr-2")).await;
     assert_eq!(at1.to_frame, "m_q1");
     assert!(close(&(w.t1 * iso_of(&at1)), &(w.t2 * head2)), "mr-1 sees mr-2 at the wrong place: {at1:?}");
@@ -229,7 +270,10 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
 
     // (e) robot round trip: target from mr-1 in m_q1, received in m_robot.
     let mut robot = join(&sb, &w.robot, hello(K::Robot, "robot-1", "m_robot", &al("robot-1"))).await.unwrap();
-    mr1.until("robot joined", |m| matches!(m, Out::ParticipantJoined(p) if p.participant_id == "robot-1").then_some(())).await;
+    mr1.until("robot joined", |m| {
+        matches!(m, Out::ParticipantJoined(p) if p.participant_id == "robot-1").then_some(())
+    })
+    .await;
     let y1 = iso([2.0, 0.5, 0.0], [0.1, 0.9, 0.3], 1.2);
     mr1.send(In::RobotTarget(pb::RobotTarget {
         target_id: "t-1".into(),
@@ -244,7 +288,11 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
     assert_eq!(y_robot.to_frame, "m_robot");
     assert!(close(&(w.tr * iso_of(y_robot)), &(w.t1 * y1)), "target in the wrong place: {y_robot:?}");
     robot
-        .send(In::RobotStatus(pb::RobotStatus { target_id: "t-1".into(), state: pb::RobotTargetState::Reached as i32, message: "ok".into() }))
+        .send(In::RobotStatus(pb::RobotStatus {
+            target_id: "t-1".into(),
+            state: pb::RobotTargetState::Reached as i32,
+            message: "ok".into(),
+        }))
         .await;
     let status = mr1.until("robot status", |m| if let Out::RobotStatus(s) = m { Some(s) } else { None }).await;
     assert_eq!((status.target_id.as_str(), status.state), ("t-1", pb::RobotTargetState::Reached as i32));
@@ -266,7 +314,12 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
     let stop = sim_kit::CancellationToken::new();
     let serving = tokio::spawn(server.serve(listener, stop.clone()));
     let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
-    let principal = Principal { subject: "tokens/restart-check".into(), role: Role::Inspector, sites: vec![SITE.into()], issued_at: 0 };
+    let principal = Principal {
+        subject: "tokens/restart-check".into(),
+        role: Role::Inspector,
+        sites: vec![SITE.into()],
+        issued_at: 0,
+    };
     let mut client = SessionServiceClient::with_interceptor(channel, move |mut req: tonic::Request<()>| {
         let mut headers = http::HeaderMap::new();
         principal.sign_into(&secret, &mut headers);
@@ -296,23 +349,27 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
     let mut mr1 = join(&sb, &w.mr, hello(K::MrHeadset, "mr-1", "m_q1", &al("mr-1"))).await.unwrap();
     let mut vr = join(&sb, &w.vr, hello(K::VrHeadset, "vr-1", "m_r", "")).await.unwrap();
     assert!(vr.snapshot.panoramas.is_empty());
-    mr1.until("vr joined", |m| matches!(m, Out::ParticipantJoined(p) if p.participant_id == "vr-1").then_some(())).await;
+    mr1.until("vr joined", |m| matches!(m, Out::ParticipantJoined(p) if p.participant_id == "vr-1").then_some(()))
+        .await;
 
     // A panorama placed in m_r (as LocalizePanorama stores it).
     let pano_pose = iso([3.0, 0.5, 1.6], [0.0, 0.0, 1.0], 0.9);
     let pano = sb
         .map_store()
-        .create_panorama(authed(&w.mr, pb::CreatePanoramaRequest {
-            parent: format!("sites/{SITE}/maps/main"),
-            panorama: Some(pb::Panorama {
-                pose: Some(convert::rigid_to_pb("pano", "m_r", &pano_pose)),
-                camera: Some(pb::EquirectangularIntrinsics { width: 2048, height: 1024 }),
-                inlier_count: 300,
-                ..Default::default()
-            }),
-            panorama_id: "pano-1".into(),
-            request_id: String::new(),
-        }))
+        .create_panorama(authed(
+            &w.mr,
+            pb::CreatePanoramaRequest {
+                parent: format!("sites/{SITE}/maps/main"),
+                panorama: Some(pb::Panorama {
+                    pose: Some(convert::rigid_to_pb("pano", "m_r", &pano_pose)),
+                    camera: Some(pb::EquirectangularIntrinsics { width: 2048, height: 1024 }),
+                    inlier_count: 300,
+                    ..Default::default()
+                }),
+                panorama_id: "pano-1".into(),
+                request_id: String::new(),
+            },
+        ))
         .await
         .unwrap()
         .into_inner();
@@ -322,7 +379,8 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
         panoramas,
         superseded_alignments: superseded,
     };
-    let resp = sessions.notify_site_change(authed(&w.mr, notify(vec![pano.name.clone()], vec![]))).await.unwrap().into_inner();
+    let resp =
+        sessions.notify_site_change(authed(&w.mr, notify(vec![pano.name.clone()], vec![]))).await.unwrap().into_inner();
     assert_eq!(resp.sessions_notified, 1);
     let added = |m: Out| if let Out::PanoramaAdded(p) = m { Some(p) } else { None };
     let at_vr = vr.until("panorama at vr", added).await;
@@ -342,12 +400,19 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
     let sup = pb::AlignmentSuperseded { old_alignment: al("mr-1"), new_alignment: new_name.clone() };
     let resp = sessions.notify_site_change(authed(&w.mr, notify(vec![], vec![sup]))).await.unwrap().into_inner();
     assert_eq!(resp.sessions_notified, 1);
-    mr1.until("alignment superseded", |m| matches!(m, Out::AlignmentSuperseded(s) if s.new_alignment == new_name).then_some(())).await;
+    mr1.until("alignment superseded", |m| {
+        matches!(m, Out::AlignmentSuperseded(s) if s.new_alignment == new_name).then_some(())
+    })
+    .await;
     let snap = mr1.until("snapshot in the new frame", |m| if let Out::Snapshot(s) = m { Some(s) } else { None }).await;
     assert!(snap.aligned);
     let p_new = iso_of(snap.panoramas.iter().find(|p| p.name == pano.name).unwrap().pose.as_ref().unwrap());
-    assert!(close(&(t1_new * p_new), &pano_pose), "after the recompute mr-1 sees the panorama through the new alignment");
-    vr.until("mr-1 realigned", |m| matches!(m, Out::AlignmentChanged(a) if a.participant_id == "mr-1").then_some(())).await;
+    assert!(
+        close(&(t1_new * p_new), &pano_pose),
+        "after the recompute mr-1 sees the panorama through the new alignment"
+    );
+    vr.until("mr-1 realigned", |m| matches!(m, Out::AlignmentChanged(a) if a.participant_id == "mr-1").then_some(()))
+        .await;
     // mr-1's head now maps into m_r with the new alignment. Poses are a
     // latest-wins stream (a headset sends one every frame), so mr-1 keeps
     // sending until vr-1 has one.
@@ -366,7 +431,9 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
     };
     let seen = vr
         .until("mr-1 pose at vr", |m| match m {
-            Out::Poses(b) => b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head),
+            Out::Poses(b) => {
+                b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head)
+            }
             _ => None,
         })
         .await;

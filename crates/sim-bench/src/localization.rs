@@ -59,9 +59,11 @@ fn rigid(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTransfor
 }
 
 async fn fresh_database() -> anyhow::Result<String> {
-    let admin = std::env::var("SIM_TEST_ADMIN_URL").unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
+    let admin =
+        std::env::var("SIM_TEST_ADMIN_URL").unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
     let name = format!("sim_bench_{}", uuid::Uuid::new_v4().simple());
-    let mut conn = <sqlx::PgConnection as sqlx::Connection>::connect(&admin).await.with_context(|| format!("connect {admin}"))?;
+    let mut conn =
+        <sqlx::PgConnection as sqlx::Connection>::connect(&admin).await.with_context(|| format!("connect {admin}"))?;
     sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}"))).execute(&mut conn).await?;
     let (base, _) = admin.rsplit_once('/').context("admin url")?;
     Ok(format!("{base}/{name}"))
@@ -104,15 +106,36 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let objects = std::env::temp_dir().join(format!("sim-bench-objects-{}", uuid::Uuid::new_v4().simple()));
     let db = fresh_database().await?;
     let argv = ["sim", "--listen", "127.0.0.1:0", "--database-url", &db, "--bootstrap-token", TOKEN, "--log", "warn"];
-    let mut config = sim::Config::parse_from(argv.iter().copied().chain(["--object-store", &objects.display().to_string()]));
+    let mut config =
+        sim::Config::parse_from(argv.iter().copied().chain(["--object-store", &objects.display().to_string()]));
     config.server.max_message_bytes = config.server.max_message_bytes.max(64 << 20);
     let stack = sim::Stack::start(&config).await?;
     let ch = Channel::from_shared(format!("http://{}", stack.gateway_addr))?.connect().await?;
     let mut ms = MapStoreServiceClient::new(ch.clone());
-    let mut loc = LocalizationServiceClient::new(ch).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
-    ms.create_site(authed(pb::CreateSiteRequest { site: Some(pb::Site { display_name: "bench".into(), ..Default::default() }), site_id: "bench".into(), request_id: String::new() })).await?;
-    let map = pb::Map { display_name: "tum".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
-    let map = ms.create_map(authed(pb::CreateMapRequest { parent: "sites/bench".into(), map: Some(map), map_id: "tum".into(), request_id: String::new() })).await?.into_inner().name;
+    let mut loc =
+        LocalizationServiceClient::new(ch).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
+    ms.create_site(authed(pb::CreateSiteRequest {
+        site: Some(pb::Site { display_name: "bench".into(), ..Default::default() }),
+        site_id: "bench".into(),
+        request_id: String::new(),
+    }))
+    .await?;
+    let map = pb::Map {
+        display_name: "tum".into(),
+        kind: pb::MapKind::PointCloud as i32,
+        frame: "m_r".into(),
+        ..Default::default()
+    };
+    let map = ms
+        .create_map(authed(pb::CreateMapRequest {
+            parent: "sites/bench".into(),
+            map: Some(map),
+            map_id: "tum".into(),
+            request_id: String::new(),
+        }))
+        .await?
+        .into_inner()
+        .name;
 
     let rgb = |i: usize| std::fs::read(&ds.frames[i].rgb);
     let refs: Vec<usize> = (0..ds.frames.len()).step_by(2).collect();
@@ -135,11 +158,20 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             })
         } else {
             let posed = |k: usize| -> anyhow::Result<pb::PosedImage> {
-                Ok(pb::PosedImage { image: png(rgb(k)?), camera: Some(camera.clone()), pose: rigid("c_r", "m_r", &ds.frames[k].pose) })
+                Ok(pb::PosedImage {
+                    image: png(rgb(k)?),
+                    camera: Some(camera.clone()),
+                    pose: rigid("c_r", "m_r", &ds.frames[k].pose),
+                })
             };
             pb::create_anchor_request::Source::PosedImages(pb::PosedImages { images: vec![posed(i)?, posed(j)?] })
         };
-        let req = pb::CreateAnchorRequest { parent: map.clone(), feature_type: ft as i32, source: Some(source), ..Default::default() };
+        let req = pb::CreateAnchorRequest {
+            parent: map.clone(),
+            feature_type: ft as i32,
+            source: Some(source),
+            ..Default::default()
+        };
         match loc.create_anchor(authed(req)).await {
             Ok(a) => {
                 anchors += 1;
@@ -183,7 +215,14 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             good += usize::from(dt < 5.0 && dr < 5.0);
             te.push(dt);
             re.push(dr);
-            println!("query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms ({:.0} ms cpu)", resp.match_count, resp.inlier_count, resp.reprojection_rms_px, ms_q.last().copied().unwrap_or(0.0), cpu_q.last().copied().unwrap_or(0.0));
+            println!(
+                "query {q}: {} matches {} inliers, rms {:.2} px, err {dt:.2} cm {dr:.3} deg, {:.0} ms ({:.0} ms cpu)",
+                resp.match_count,
+                resp.inlier_count,
+                resp.reprojection_rms_px,
+                ms_q.last().copied().unwrap_or(0.0),
+                cpu_q.last().copied().unwrap_or(0.0)
+            );
         }
     }
     stack.stop().await;

@@ -144,7 +144,11 @@ impl Segmenter for GrpcSegmenter {
         let mut c = self.client.clone();
         let cpu0 = process_cpu_ns();
         let _count = Count(self, cpu0);
-        let resp = self.handle.block_on(c.segment(req)).map_err(|s| rpc_error("Segment", format!("{:?}: {}", s.code(), s.message())))?.into_inner();
+        let resp = self
+            .handle
+            .block_on(c.segment(req))
+            .map_err(|s| rpc_error("Segment", format!("{:?}: {}", s.code(), s.message())))?
+            .into_inner();
         let data = resp.mask.map(|m| m.data).unwrap_or_default();
         let mask = codec::decode_mask_png(&data).map_err(|e| rpc_error("response mask", e))?;
         Ok(SegmentOutput { mask, quality: resp.quality as f32 })
@@ -186,7 +190,12 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     shutdown.cancel();
     let _ = serving.await;
     for r in &report.per_image {
-        println!("{:<16} noc90={:>2} iou@5={:.3}", r.name, r.noc90, r.ious.get(4).or(r.ious.last()).copied().unwrap_or(0.0));
+        println!(
+            "{:<16} noc90={:>2} iou@5={:.3}",
+            r.name,
+            r.noc90,
+            r.ious.get(4).or(r.ious.last()).copied().unwrap_or(0.0)
+        );
     }
     let curve = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
     println!("backend={} dataset={} mode={} miou@1={:.4}", report.backend, report.dataset, args.mode, report.miou1);

@@ -21,7 +21,6 @@ use sim_proto::v1::session_service_client::SessionServiceClient;
 use tokio::sync::{mpsc, watch};
 use tonic::transport::Channel;
 
-
 /// Arguments of `sim-bench session`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -118,7 +117,15 @@ fn req(m: In) -> pb::JoinRequest {
 }
 
 /// Sends poses at `hz` and an annotation every `every` seconds until `w.stop`.
-async fn send_loop(tx: mpsc::Sender<pb::JoinRequest>, who: Who, n: usize, args: Args, w: Window, sent: Arc<Sent>, slot: usize) {
+async fn send_loop(
+    tx: mpsc::Sender<pb::JoinRequest>,
+    who: Who,
+    n: usize,
+    args: Args,
+    w: Window,
+    sent: Arc<Sent>,
+    slot: usize,
+) {
     let period = Duration::from_secs_f64(1.0 / args.hz.max(0.001));
     let phase = if args.phase_locked { Duration::ZERO } else { period.mul_f64(who.index as f64 / n as f64) };
     let mut tick = tokio::time::interval_at((w.start + phase).into(), period);
@@ -136,7 +143,11 @@ async fn send_loop(tx: mpsc::Sender<pb::JoinRequest>, who: Who, n: usize, args: 
         let t = (now - w.start).as_secs_f64();
         let st = SystemTime::now();
         let capture = prost_types::Timestamp::from(st);
-        let pose = pb::PoseSample { head: Some(head(who.frame, t, who.index)), capture_time: Some(capture), ..Default::default() };
+        let pose = pb::PoseSample {
+            head: Some(head(who.frame, t, who.index)),
+            capture_time: Some(capture),
+            ..Default::default()
+        };
         if tx.send(req(In::Pose(pose))).await.is_err() {
             return;
         }
@@ -146,7 +157,11 @@ async fn send_loop(tx: mpsc::Sender<pb::JoinRequest>, who: Who, n: usize, args: 
             let notes = format!("{} {} {}", who.index, k, unix_nanos(SystemTime::now()));
             let a = pb::Annotation {
                 defect_type: pb::DefectType::Crack as i32,
-                geometry: Some(pb::annotation::Geometry::Point(pb::Vector3 { x: t.sin(), y: 1.0, z: who.index as f64 })),
+                geometry: Some(pb::annotation::Geometry::Point(pb::Vector3 {
+                    x: t.sin(),
+                    y: 1.0,
+                    z: who.index as f64,
+                })),
                 notes,
                 ..Default::default()
             };
@@ -180,7 +195,8 @@ fn observe(seen: &mut Seen, me: usize, r: pb::JoinResponse, in_window: bool) {
                 seen.poses += 1;
                 seen.poses_in_window += u64::from(in_window);
                 if let Some(ts) = p.pose.and_then(|s| s.capture_time) {
-                    let ns = u128::try_from(ts.seconds).unwrap_or(0) * 1_000_000_000 + u128::try_from(ts.nanos).unwrap_or(0);
+                    let ns =
+                        u128::try_from(ts.seconds).unwrap_or(0) * 1_000_000_000 + u128::try_from(ts.nanos).unwrap_or(0);
                     seen.pose_lat_us.push(micros_since(ns, now));
                 }
             }
@@ -307,9 +323,23 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let boot = format!("bench-{}", uuid::Uuid::new_v4().simple());
     let objects_dir = objects.display().to_string();
     let argv = [
-        "sim", "--listen", "127.0.0.1:0", "--database-url", &db_url, "--database-max-connections", "16",
-        "--object-store", &objects_dir, "--bootstrap-token", &boot, "--log", "error",
-        "--concurrency-limit", "8192", "--request-timeout-secs", "3600",
+        "sim",
+        "--listen",
+        "127.0.0.1:0",
+        "--database-url",
+        &db_url,
+        "--database-max-connections",
+        "16",
+        "--object-store",
+        &objects_dir,
+        "--bootstrap-token",
+        &boot,
+        "--log",
+        "error",
+        "--concurrency-limit",
+        "8192",
+        "--request-timeout-secs",
+        "3600",
         // One replica: the in-process bus (SIM_NATS_URL is ignored here).
         "--nats-url=",
     ];
@@ -339,7 +369,15 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             };
             let who = Who { session: s, index: i, frame, kind, alignment };
             let ch = Channel::from_shared(url.clone())?.connect().await?;
-            let t = tokio::spawn(participant(ch, token.clone(), who, args.clone(), joined_tx.clone(), win_rx.clone(), sent.clone()));
+            let t = tokio::spawn(participant(
+                ch,
+                token.clone(),
+                who,
+                args.clone(),
+                joined_tx.clone(),
+                win_rx.clone(),
+                sent.clone(),
+            ));
             tasks.push(t);
         }
     }
@@ -394,7 +432,8 @@ fn report(args: &Args, sent: &Sent, all: Vec<Seen>, cpu: f64, wait: f64, stats: 
     let (mut expected_poses, mut expected_ann, mut dropped) = (0u64, 0u64, 0u64);
     let (mut pose_lat, mut ann_lat) = (Vec::new(), Vec::new());
     let mut batches = 0u64;
-    let (mut delivered, mut in_window, mut ann_recv, mut reordered, mut seq_reordered, mut resyncs, mut errors) = (0, 0, 0, 0, 0, 0, 0);
+    let (mut delivered, mut in_window, mut ann_recv, mut reordered, mut seq_reordered, mut resyncs, mut errors) =
+        (0, 0, 0, 0, 0, 0, 0);
     let mut first_error = None;
     for (slot, seen) in all.into_iter().enumerate() {
         let base = slot / n * n;
@@ -486,7 +525,8 @@ mod setup {
             .await
             .with_context(|| format!("cannot connect to {admin}"))?;
         sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}"))).execute(&mut conn).await?;
-        let (base, _) = admin.rsplit_once('/').ok_or_else(|| anyhow::anyhow!("admin URL {admin:?} has no database part"))?;
+        let (base, _) =
+            admin.rsplit_once('/').ok_or_else(|| anyhow::anyhow!("admin URL {admin:?} has no database part"))?;
         Ok((format!("{base}/{name}"), name))
     }
 
@@ -526,31 +566,54 @@ mod setup {
         let mut ms = MapStoreServiceClient::new(ch.clone());
         let parent = format!("sites/{}", site(s));
         let site_msg = pb::Site { display_name: site(s), ..Default::default() };
-        ms.create_site(authed(boot, pb::CreateSiteRequest { site: Some(site_msg), site_id: site(s), request_id: String::new() })?)
-            .await?;
-        let structure = pb::Structure { display_name: "bridge".into(), structure_type: "bridge".into(), ..Default::default() };
-        ms.create_structure(authed(boot, pb::CreateStructureRequest {
-            parent: parent.clone(),
-            structure: Some(structure),
-            structure_id: "bridge".into(),
-            request_id: String::new(),
-        })?)
+        ms.create_site(authed(
+            boot,
+            pb::CreateSiteRequest { site: Some(site_msg), site_id: site(s), request_id: String::new() },
+        )?)
         .await?;
-        let map = pb::Map { display_name: "slam".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
-        ms.create_map(authed(boot, pb::CreateMapRequest { parent: parent.clone(), map: Some(map), map_id: "main".into(), request_id: String::new() })?)
-            .await?;
+        let structure =
+            pb::Structure { display_name: "bridge".into(), structure_type: "bridge".into(), ..Default::default() };
+        ms.create_structure(authed(
+            boot,
+            pb::CreateStructureRequest {
+                parent: parent.clone(),
+                structure: Some(structure),
+                structure_id: "bridge".into(),
+                request_id: String::new(),
+            },
+        )?)
+        .await?;
+        let map = pb::Map {
+            display_name: "slam".into(),
+            kind: pb::MapKind::PointCloud as i32,
+            frame: "m_r".into(),
+            ..Default::default()
+        };
+        ms.create_map(authed(
+            boot,
+            pb::CreateMapRequest {
+                parent: parent.clone(),
+                map: Some(map),
+                map_id: "main".into(),
+                request_id: String::new(),
+            },
+        )?)
+        .await?;
         let inspection = pb::Inspection {
             structure: format!("{parent}/structures/bridge"),
             map: format!("{parent}/maps/main"),
             display_name: "live".into(),
             ..Default::default()
         };
-        ms.create_inspection(authed(boot, pb::CreateInspectionRequest {
-            parent: parent.clone(),
-            inspection: Some(inspection),
-            inspection_id: "live".into(),
-            request_id: String::new(),
-        })?)
+        ms.create_inspection(authed(
+            boot,
+            pb::CreateInspectionRequest {
+                parent: parent.clone(),
+                inspection: Some(inspection),
+                inspection_id: "live".into(),
+                request_id: String::new(),
+            },
+        )?)
         .await?;
         for q in 1..=2usize {
             let iso = nalgebra::Isometry3::new(
@@ -564,12 +627,15 @@ mod setup {
                 inlier_count: 100,
                 ..Default::default()
             };
-            ms.create_alignment(authed(boot, pb::CreateAlignmentRequest {
-                parent: parent.clone(),
-                alignment: Some(a),
-                alignment_id: format!("q{q}"),
-                request_id: String::new(),
-            })?)
+            ms.create_alignment(authed(
+                boot,
+                pb::CreateAlignmentRequest {
+                    parent: parent.clone(),
+                    alignment: Some(a),
+                    alignment_id: format!("q{q}"),
+                    request_id: String::new(),
+                },
+            )?)
             .await?;
         }
         Ok(())
@@ -583,7 +649,9 @@ mod setup {
             sites: (0..sessions).map(site).collect(),
             ..Default::default()
         };
-        let resp = AdminServiceClient::new(ch.clone()).create_token(authed(boot, pb::CreateTokenRequest { token: Some(token) })?).await?;
+        let resp = AdminServiceClient::new(ch.clone())
+            .create_token(authed(boot, pb::CreateTokenRequest { token: Some(token) })?)
+            .await?;
         Ok(resp.into_inner().secret)
     }
 }

@@ -76,7 +76,9 @@ pub fn load(dir: &Path) -> Result<Sequence, DataError> {
             kv.insert(t[0], t[1..].iter().filter_map(|s| s.parse().ok()).collect());
         }
     }
-    let get = |k: &str| kv.get(k).and_then(|v| v.first().copied()).ok_or_else(|| DataError::format(&cam_path, format!("no {k}")));
+    let get = |k: &str| {
+        kv.get(k).and_then(|v| v.first().copied()).ok_or_else(|| DataError::format(&cam_path, format!("no {k}")))
+    };
     let mut dist = [0.0; 5];
     if let Some(d) = kv.get("dist") {
         dist.iter_mut().zip(d).for_each(|(o, v)| *o = *v);
@@ -130,8 +132,16 @@ mod tests {
     fn reads_the_layout() {
         let dir = std::env::temp_dir().join(format!("sim-data-tum-{}", std::process::id()));
         std::fs::create_dir_all(dir.join("rgb")).expect("mkdir");
-        std::fs::write(dir.join("camera.txt"), "# pinhole\nfx 520.9\nfy 521.0\ncx 325.1\ncy 249.7\ndist 0.23 -0.78 -0.0033 -0.0001 0.92\n").expect("camera");
-        std::fs::write(dir.join("groundtruth.txt"), "# t tx ty tz qx qy qz qw\n2.0 1 2 3 0 0 0 1\n1.0 0.5 0 0 0 0 0.7071067811865476 0.7071067811865476\n").expect("gt");
+        std::fs::write(
+            dir.join("camera.txt"),
+            "# pinhole\nfx 520.9\nfy 521.0\ncx 325.1\ncy 249.7\ndist 0.23 -0.78 -0.0033 -0.0001 0.92\n",
+        )
+        .expect("camera");
+        std::fs::write(
+            dir.join("groundtruth.txt"),
+            "# t tx ty tz qx qy qz qw\n2.0 1 2 3 0 0 0 1\n1.0 0.5 0 0 0 0 0.7071067811865476 0.7071067811865476\n",
+        )
+        .expect("gt");
         let mut png = b"\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR".to_vec();
         png.extend_from_slice(&640u32.to_be_bytes());
         png.extend_from_slice(&480u32.to_be_bytes());

@@ -31,7 +31,9 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("match_2000x2000");
     g.sample_size(20);
     for kernel in [HammingKernel::Portable, HammingKernel::detect()] {
-        g.bench_function(format!("orb_{kernel:?}"), |b| b.iter(|| match_descriptors_with(&q, &t, &opts, kernel).map(|m| m.len())));
+        g.bench_function(format!("orb_{kernel:?}"), |b| {
+            b.iter(|| match_descriptors_with(&q, &t, &opts, kernel).map(|m| m.len()))
+        });
     }
     for (name, dim) in [("sift_128", 128), ("xfeat_64", 64)] {
         let (q, t) = (float(n, dim, &mut next), float(n, dim, &mut next));

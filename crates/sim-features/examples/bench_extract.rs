@@ -12,7 +12,8 @@ const ROUNDS: usize = 3;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(1).unwrap_or_else(|| "../shared/data/tum_fr2_desk".into());
-    let mut files: Vec<_> = std::fs::read_dir(std::path::Path::new(&dir).join("rgb"))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    let mut files: Vec<_> =
+        std::fs::read_dir(std::path::Path::new(&dir).join("rgb"))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
     files.sort();
     let pngs: Vec<Vec<u8>> = files.iter().map(std::fs::read).collect::<Result<_, _>>()?;
     let greys = pngs.iter().map(|b| decode(b, ColorMode::Grey, 1 << 24)).collect::<Result<Vec<_>, _>>()?;
@@ -38,8 +39,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("SIFT upsample 1.5", Box::new(sift(|c| c.upsample = 1.5))),
         ("SIFT upsample 1.25", Box::new(sift(|c| c.upsample = 1.25))),
         ("SIFT upsample 1", Box::new(sift(|c| c.upsample = 1.0))),
-        ("SIFT upsample 2, 1000 features", Box::new(sift(|c| { c.upsample = 2.0; c.n_features = 1000 }))),
-        ("SIFT upsample 2, contrast 0.04", Box::new(sift(|c| { c.upsample = 2.0; c.contrast_threshold = 0.04 }))),
+        (
+            "SIFT upsample 2, 1000 features",
+            Box::new(sift(|c| {
+                c.upsample = 2.0;
+                c.n_features = 1000
+            })),
+        ),
+        (
+            "SIFT upsample 2, contrast 0.04",
+            Box::new(sift(|c| {
+                c.upsample = 2.0;
+                c.contrast_threshold = 0.04
+            })),
+        ),
     ];
     for (name, ex) in &cases {
         // Whole passes are timed (the CPU clock here ticks in 4 ms steps).

@@ -17,12 +17,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         s
     };
     let n = 2000;
-    let bin = |next: &mut dyn FnMut() -> u64| Descriptors::Binary((0..n).map(|_| std::array::from_fn(|_| next() as u8)).collect());
+    let bin = |next: &mut dyn FnMut() -> u64| {
+        Descriptors::Binary((0..n).map(|_| std::array::from_fn(|_| next() as u8)).collect())
+    };
     let (a, b) = (bin(&mut next), bin(&mut next));
     let flt = |next: &mut dyn FnMut() -> u64, dim: usize| {
         Descriptors::Float((0..n * dim).map(|_| (next() >> 40) as f32 / 16_777_216.0).collect(), dim)
     };
-    let sets = [("ORB 2000x2000", a, b), ("SIFT 2000x2000", flt(&mut next, 128), flt(&mut next, 128)), ("XFeat 2000x2000", flt(&mut next, 64), flt(&mut next, 64))];
+    let sets = [
+        ("ORB 2000x2000", a, b),
+        ("SIFT 2000x2000", flt(&mut next, 128), flt(&mut next, 128)),
+        ("XFeat 2000x2000", flt(&mut next, 64), flt(&mut next, 64)),
+    ];
     for (name, q, t) in &sets {
         let opts = MatchOptions::default();
         let _ = match_descriptors(q, t, &opts)?;

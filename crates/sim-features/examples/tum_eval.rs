@@ -16,8 +16,8 @@ mod tum {
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use sim_features::{
-    AnchorFeatures, DescriptorEncoding, FeatureExtractor, Features, GlobalDescriptor, GlobalEncoder, HashedBow, MatchOptions,
-    OrbExtractor, Retrieval, SiftExtractor, Vocabulary, XFeatConfig, XFeatExtractor, match_descriptors,
+    AnchorFeatures, DescriptorEncoding, FeatureExtractor, Features, GlobalDescriptor, GlobalEncoder, HashedBow,
+    MatchOptions, OrbExtractor, Retrieval, SiftExtractor, Vocabulary, XFeatConfig, XFeatExtractor, match_descriptors,
 };
 use sim_pose::{Camera, Observation, RansacOptions, TriangulationOptions, estimate_pose, triangulate_with};
 use std::time::Instant;
@@ -39,15 +39,16 @@ fn bearing(cam: &Intrinsics, x: f32, y: f32) -> Unit<Vector3<f64>> {
 }
 
 /// Triangulates the matches of reference frames `i` and `j`; points in frame `i`'s camera.
-fn build_anchor(ds: &Dataset, feats: &[Features], i: usize, j: usize) -> Result<AnchorFeatures, Box<dyn std::error::Error>> {
+fn build_anchor(
+    ds: &Dataset,
+    feats: &[Features],
+    i: usize,
+    j: usize,
+) -> Result<AnchorFeatures, Box<dyn std::error::Error>> {
     let (fi, fj) = (&feats[i], &feats[j]);
     let matches = match_descriptors(&fi.descriptors, &fj.descriptors, &MatchOptions::default())?;
     let (ci, cj) = (ds.poses[i].inverse(), ds.poses[j].inverse());
-    let opts = TriangulationOptions {
-        min_parallax_deg: 0.75,
-        max_angular_error: 1.5 / ds.cam.fx,
-        iterations: 10,
-    };
+    let opts = TriangulationOptions { min_parallax_deg: 0.75, max_angular_error: 1.5 / ds.cam.fx, iterations: 10 };
     let (mut keep, mut pts) = (Vec::new(), Vec::new());
     for m in &matches {
         let (a, b) = (&fi.keypoints[m.query as usize], &fj.keypoints[m.train as usize]);
@@ -94,10 +95,8 @@ fn run(name: &str, ext: &dyn FeatureExtractor, ds: &Dataset) -> Result<(), Box<d
         blobs.push((w[0], a.to_bytes(DescriptorEncoding::I8)));
     }
     // The service reads anchors back from their blobs.
-    let decoded: Vec<(usize, AnchorFeatures)> = blobs
-        .iter()
-        .map(|(f, b)| AnchorFeatures::from_bytes(b).map(|a| (*f, a)))
-        .collect::<Result<_, _>>()?;
+    let decoded: Vec<(usize, AnchorFeatures)> =
+        blobs.iter().map(|(f, b)| AnchorFeatures::from_bytes(b).map(|a| (*f, a))).collect::<Result<_, _>>()?;
     let sets: Vec<_> = decoded.iter().map(|(_, a)| &a.descriptors).collect();
     let encoder = GlobalEncoder::Vlad(Vocabulary::train(ext.kind(), &sets, 32, 15, 7)?);
     let fallback = GlobalEncoder::Hashed(HashedBow::new(ext.kind()));
@@ -108,7 +107,8 @@ fn run(name: &str, ext: &dyn FeatureExtractor, ds: &Dataset) -> Result<(), Box<d
         fb_globals.push((anchors.len(), fallback.encode(&a.descriptors)?));
         anchors.push(Anchor { ref_frame: f, world_from_ref: ds.poses[f], features: a, global });
     }
-    let globals: Vec<(usize, GlobalDescriptor)> = anchors.iter().enumerate().map(|(k, a)| (k, a.global.clone())).collect();
+    let globals: Vec<(usize, GlobalDescriptor)> =
+        anchors.iter().enumerate().map(|(k, a)| (k, a.global.clone())).collect();
     let mean_pts = anchors.iter().map(|a| a.features.points.len()).sum::<usize>() / anchors.len().max(1);
     let mean_bytes = blobs.iter().map(|(_, b)| b.len()).sum::<usize>() / blobs.len().max(1);
 
@@ -176,7 +176,9 @@ fn run(name: &str, ext: &dyn FeatureExtractor, ds: &Dataset) -> Result<(), Box<d
         anchors.len(),
         100.0 * good as f64 / total.max(1) as f64
     );
-    for (label, v) in [("extract", &t_ext), ("retrieve", &t_ret), ("match", &t_mat), ("pose", &t_pose), ("total", &t_all)] {
+    for (label, v) in
+        [("extract", &t_ext), ("retrieve", &t_ret), ("match", &t_mat), ("pose", &t_pose), ("total", &t_all)]
+    {
         let (wm, wp) = stats(&mut v.iter().map(|x| x.0).collect::<Vec<_>>());
         let (cm, cp) = stats(&mut v.iter().map(|x| x.1).collect::<Vec<_>>());
         println!("  {label:>8}: cpu {cm:6.1} / {cp:6.1} ms   wall {wm:6.1} / {wp:6.1} ms  (median / p95)");

@@ -58,7 +58,12 @@ pub struct AnchorFeatures {
 
 impl AnchorFeatures {
     /// Builds and validates an anchor from features and their 3D points.
-    pub fn new(features: Features, points: Vec<[f32; 3]>, image_width: u32, image_height: u32) -> Result<Self, FeatureError> {
+    pub fn new(
+        features: Features,
+        points: Vec<[f32; 3]>,
+        image_width: u32,
+        image_height: u32,
+    ) -> Result<Self, FeatureError> {
         let a = Self {
             kind: features.kind,
             image_width,
@@ -73,11 +78,7 @@ impl AnchorFeatures {
 
     /// The keypoints and descriptors as a [`Features`] set.
     pub fn features(&self) -> Features {
-        Features {
-            kind: self.kind,
-            keypoints: self.keypoints.clone(),
-            descriptors: self.descriptors.clone(),
-        }
+        Features { kind: self.kind, keypoints: self.keypoints.clone(), descriptors: self.descriptors.clone() }
     }
 
     fn validate(&self) -> Result<(), BlobError> {
@@ -157,7 +158,8 @@ impl AnchorFeatures {
         let enc_tag = r.u8()?;
         let (w, h, n, dim) = (r.u32()?, r.u32()?, r.u32()? as usize, r.u16()? as usize);
         let _reserved = r.u16()?;
-        let kind = FeatureKind::from_u8(kind_tag).ok_or_else(|| BlobError::Invalid(format!("feature kind {kind_tag}")))?;
+        let kind =
+            FeatureKind::from_u8(kind_tag).ok_or_else(|| BlobError::Invalid(format!("feature kind {kind_tag}")))?;
         let elem = match enc_tag {
             0 | 2 => 1,
             1 => 4,

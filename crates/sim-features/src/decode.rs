@@ -110,11 +110,7 @@ fn jpeg_size(b: &[u8]) -> Result<(u32, u32), DecodeError> {
 pub fn decode(bytes: &[u8], mode: ColorMode, max_pixels: u64) -> Result<Mat, DecodeError> {
     let (_, w, h) = probe(bytes)?;
     if u64::from(w) * u64::from(h) > max_pixels {
-        return Err(DecodeError::TooManyPixels {
-            width: w,
-            height: h,
-            max_pixels,
-        });
+        return Err(DecodeError::TooManyPixels { width: w, height: h, max_pixels });
     }
     let flags = imgcodecs::IMREAD_IGNORE_ORIENTATION
         | match mode {
@@ -122,17 +118,12 @@ pub fn decode(bytes: &[u8], mode: ColorMode, max_pixels: u64) -> Result<Mat, Dec
             ColorMode::Bgr => imgcodecs::IMREAD_COLOR,
         };
     let buf = Vector::<u8>::from_slice(bytes);
-    let mat = imgcodecs::imdecode(&buf, flags)
-        .map_err(|e| DecodeError::Corrupt(e.message.clone()))?;
+    let mat = imgcodecs::imdecode(&buf, flags).map_err(|e| DecodeError::Corrupt(e.message.clone()))?;
     if mat.empty() {
         return Err(DecodeError::Corrupt("decoder returned no image".into()));
     }
     if mat.cols() as i64 != i64::from(w) || mat.rows() as i64 != i64::from(h) {
-        return Err(DecodeError::Corrupt(format!(
-            "header says {w}x{h}, decoded {}x{}",
-            mat.cols(),
-            mat.rows()
-        )));
+        return Err(DecodeError::Corrupt(format!("header says {w}x{h}, decoded {}x{}", mat.cols(), mat.rows())));
     }
     Ok(mat)
 }

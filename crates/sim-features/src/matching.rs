@@ -31,11 +31,7 @@ pub struct MatchOptions {
 
 impl Default for MatchOptions {
     fn default() -> Self {
-        Self {
-            ratio: Some(0.8),
-            cross_check: true,
-            max_distance: None,
-        }
+        Self { ratio: Some(0.8), cross_check: true, max_distance: None }
     }
 }
 
@@ -141,11 +137,7 @@ pub fn match_descriptors_with(
         if opts.cross_check && col_best[r.j as usize].1 != i as u32 {
             continue;
         }
-        out.push(Match {
-            query: i as u32,
-            train: r.j,
-            distance: r.d1,
-        });
+        out.push(Match { query: i as u32, train: r.j, distance: r.d1 });
     }
     Ok(out)
 }
@@ -165,10 +157,7 @@ fn pack(d: &[u8; 32]) -> [u64; 4] {
 /// Hamming distance of two packed descriptors.
 #[inline(always)]
 pub fn hamming(a: &[u64; 4], b: &[u64; 4]) -> u32 {
-    (a[0] ^ b[0]).count_ones()
-        + (a[1] ^ b[1]).count_ones()
-        + (a[2] ^ b[2]).count_ones()
-        + (a[3] ^ b[3]).count_ones()
+    (a[0] ^ b[0]).count_ones() + (a[1] ^ b[1]).count_ones() + (a[2] ^ b[2]).count_ones() + (a[3] ^ b[3]).count_ones()
 }
 
 /// Population count of four words with the hardware `popcnt` instruction
@@ -226,7 +215,11 @@ fn scan_int<T: Copy + Ord>(row: &[T], max: T, i: u32, col_d: &mut [T], col_i: &m
 /// compiled with a hardware popcount (`HW`), else [`popcount4`].
 #[inline(always)]
 fn popcount_words<const HW: bool>(x0: u64, x1: u64, x2: u64, x3: u64) -> u16 {
-    if HW { (x0.count_ones() + x1.count_ones() + x2.count_ones() + x3.count_ones()) as u16 } else { popcount4(x0, x1, x2, x3) }
+    if HW {
+        (x0.count_ones() + x1.count_ones() + x2.count_ones() + x3.count_ones()) as u16
+    } else {
+        popcount4(x0, x1, x2, x3)
+    }
 }
 
 /// Distances of packed query `a` to every train descriptor (SoA words).
@@ -247,7 +240,14 @@ fn hamming_row<const HW: bool>(a: &[u64; 4], out: &mut [u16], w0: &[u64], w1: &[
 /// whole loop vectorizes. The second distance is the minimum over every other
 /// column (two more `min` passes). Same `(d1, d2, j)` as [`scan_int`].
 #[inline(always)]
-fn hamming_row_fused<const HW: bool>(a: &[u64; 4], i: u32, out: &mut [u16], w: [&[u64]; 4], col_d: &mut [u16], col_i: &mut [u32]) -> (u16, u16, u32) {
+fn hamming_row_fused<const HW: bool>(
+    a: &[u64; 4],
+    i: u32,
+    out: &mut [u16],
+    w: [&[u64]; 4],
+    col_d: &mut [u16],
+    col_i: &mut [u32],
+) -> (u16, u16, u32) {
     let n = out.len();
     let (w0, w1, w2, w3) = (&w[0][..n], &w[1][..n], &w[2][..n], &w[3][..n]);
     let (col_d, col_i) = (&mut col_d[..n], &mut col_i[..n]);

@@ -11,9 +11,9 @@
 
 use crate::error::FeatureError;
 use crate::types::{Descriptors, FeatureExtractor, FeatureKind, Features, Keypoint, check_grey};
-use opencv::core::{Mat, MatTraitConst, Size, Vector, no_array, CV_32F, CV_8U};
-use opencv::imgproc;
+use opencv::core::{CV_8U, CV_32F, Mat, MatTraitConst, Size, Vector, no_array};
 use opencv::features2d::{ORB, ORB_ScoreType, SIFT};
+use opencv::imgproc;
 use opencv::prelude::*;
 
 /// ORB parameters.
@@ -33,13 +33,7 @@ pub struct OrbConfig {
 
 impl Default for OrbConfig {
     fn default() -> Self {
-        Self {
-            n_features: 2500,
-            scale_factor: 1.2,
-            n_levels: 8,
-            fast_threshold: 12,
-            edge_threshold: 31,
-        }
+        Self { n_features: 2500, scale_factor: 1.2, n_levels: 8, fast_threshold: 12, edge_threshold: 31 }
     }
 }
 
@@ -61,14 +55,7 @@ fn keypoints_from(kps: &Vector<opencv::core::KeyPoint>) -> Vec<Keypoint> {
     kps.iter()
         .map(|k| {
             let p = k.pt();
-            Keypoint {
-                x: p.x,
-                y: p.y,
-                size: k.size(),
-                angle: k.angle(),
-                response: k.response(),
-                octave: k.octave(),
-            }
+            Keypoint { x: p.x, y: p.y, size: k.size(), angle: k.angle(), response: k.response(), octave: k.octave() }
         })
         .collect()
 }
@@ -121,11 +108,7 @@ impl FeatureExtractor for OrbExtractor {
                 d
             })
             .collect();
-        Ok(Features {
-            kind: FeatureKind::Orb,
-            keypoints,
-            descriptors: Descriptors::Binary(descriptors),
-        })
+        Ok(Features { kind: FeatureKind::Orb, keypoints, descriptors: Descriptors::Binary(descriptors) })
     }
 }
 
@@ -212,28 +195,20 @@ pub fn normalize_sift(d: &mut [f32], root: bool) {
 
 impl FeatureExtractor for SiftExtractor {
     fn kind(&self) -> FeatureKind {
-        if self.config.root_sift {
-            FeatureKind::RootSift
-        } else {
-            FeatureKind::Sift
-        }
+        if self.config.root_sift { FeatureKind::RootSift } else { FeatureKind::Sift }
     }
 
     fn extract(&self, grey: &Mat) -> Result<Features, FeatureError> {
         check_grey(grey)?;
         let c = &self.config;
-        let mut sift = SIFT::create(
-            c.n_features,
-            c.n_octave_layers,
-            c.contrast_threshold,
-            c.edge_threshold,
-            c.sigma,
-        )?;
+        let mut sift = SIFT::create(c.n_features, c.n_octave_layers, c.contrast_threshold, c.edge_threshold, c.sigma)?;
         let mut kps = Vector::new();
         let mut desc = Mat::default();
         let (w, h) = (grey.cols(), grey.rows());
         let f = c.upsample / 2.0;
-        let small = (f > 0.0 && f < 1.0 && w >= 32 && h >= 32).then(|| Size::new(((f64::from(w) * f).round() as i32).max(16), ((f64::from(h) * f).round() as i32).max(16)));
+        let small = (f > 0.0 && f < 1.0 && w >= 32 && h >= 32).then(|| {
+            Size::new(((f64::from(w) * f).round() as i32).max(16), ((f64::from(h) * f).round() as i32).max(16))
+        });
         if let Some(size) = small {
             let mut img = Mat::default();
             imgproc::resize(grey, &mut img, size, 0.0, 0.0, imgproc::INTER_AREA)?;
@@ -252,17 +227,8 @@ impl FeatureExtractor for SiftExtractor {
             }
         }
         check_rows(&desc, keypoints.len(), 128, CV_32F)?;
-        let mut data: Vec<f32> = if keypoints.is_empty() {
-            Vec::new()
-        } else {
-            desc.data_typed::<f32>()?.to_vec()
-        };
-        data.chunks_exact_mut(128)
-            .for_each(|d| normalize_sift(d, c.root_sift));
-        Ok(Features {
-            kind: self.kind(),
-            keypoints,
-            descriptors: Descriptors::Float(data, 128),
-        })
+        let mut data: Vec<f32> = if keypoints.is_empty() { Vec::new() } else { desc.data_typed::<f32>()?.to_vec() };
+        data.chunks_exact_mut(128).for_each(|d| normalize_sift(d, c.root_sift));
+        Ok(Features { kind: self.kind(), keypoints, descriptors: Descriptors::Float(data, 128) })
     }
 }

@@ -80,9 +80,8 @@ impl HashedBow {
             Descriptors::Float(..) => {
                 let (v, dim) = as_float(desc);
                 // Gaussian-ish projections (sum of 4 uniforms), centred for non-negative SIFT.
-                let w: Vec<f32> = (0..nproj * dim)
-                    .map(|_| ((0..4).map(|_| rng.next_f64()).sum::<f64>() - 2.0) as f32)
-                    .collect();
+                let w: Vec<f32> =
+                    (0..nproj * dim).map(|_| ((0..4).map(|_| rng.next_f64()).sum::<f64>() - 2.0) as f32).collect();
                 let shift = if matches!(self.kind, FeatureKind::Sift | FeatureKind::RootSift) {
                     1.0 / (dim as f32).sqrt()
                 } else {
@@ -120,7 +119,9 @@ impl GlobalEncoder {
     /// Encodes a descriptor set.
     pub fn encode(&self, desc: &Descriptors) -> Result<GlobalDescriptor, FeatureError> {
         match self {
-            Self::Vlad(v) => Ok(GlobalDescriptor { kind: GlobalKind::Vlad { vocabulary: v.id() }, data: v.vlad(desc)? }),
+            Self::Vlad(v) => {
+                Ok(GlobalDescriptor { kind: GlobalKind::Vlad { vocabulary: v.id() }, data: v.vlad(desc)? })
+            }
             Self::Hashed(h) => h.encode(desc),
         }
     }

@@ -122,10 +122,7 @@ impl Descriptors {
     pub fn validate(&self) -> Result<(), FeatureError> {
         if let Self::Float(v, d) = self {
             if *d == 0 || v.len() % d != 0 {
-                return Err(FeatureError::InvalidArgument(format!(
-                    "float descriptors: {} values, dim {d}",
-                    v.len()
-                )));
+                return Err(FeatureError::InvalidArgument(format!("float descriptors: {} values, dim {d}", v.len())));
             }
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(FeatureError::InvalidArgument("non-finite descriptor".into()));
@@ -160,11 +157,7 @@ impl Features {
     /// Keeps the features listed in `idx`.
     pub fn select(&self, idx: &[usize]) -> Result<Features, FeatureError> {
         let descriptors = self.descriptors.select(idx)?;
-        Ok(Features {
-            kind: self.kind,
-            keypoints: idx.iter().map(|&i| self.keypoints[i]).collect(),
-            descriptors,
-        })
+        Ok(Features { kind: self.kind, keypoints: idx.iter().map(|&i| self.keypoints[i]).collect(), descriptors })
     }
 }
 
@@ -186,10 +179,7 @@ pub(crate) fn check_grey(img: &opencv::core::Mat) -> Result<(), FeatureError> {
         return Err(FeatureError::InvalidImage("empty image".into()));
     }
     if img.typ() != CV_8UC1 {
-        return Err(FeatureError::InvalidImage(format!(
-            "expected CV_8UC1, got type {}",
-            img.typ()
-        )));
+        return Err(FeatureError::InvalidImage(format!("expected CV_8UC1, got type {}", img.typ())));
     }
     Ok(())
 }

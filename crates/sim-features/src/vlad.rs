@@ -63,7 +63,13 @@ pub struct Vocabulary {
 
 impl Vocabulary {
     /// Trains `k` centroids on the union of `sets` (subsampled to `max_samples`).
-    pub fn train(kind: FeatureKind, sets: &[&Descriptors], k: usize, iterations: usize, seed: u64) -> Result<Self, FeatureError> {
+    pub fn train(
+        kind: FeatureKind,
+        sets: &[&Descriptors],
+        k: usize,
+        iterations: usize,
+        seed: u64,
+    ) -> Result<Self, FeatureError> {
         const MAX_SAMPLES: usize = 40_000;
         let mut data = Vec::new();
         let mut dim = 0;
@@ -251,7 +257,8 @@ impl Vocabulary {
             return Err(BlobError::UnsupportedVersion(v));
         }
         let kind_tag = r.u8()?;
-        let kind = FeatureKind::from_u8(kind_tag).ok_or_else(|| BlobError::Invalid(format!("feature kind {kind_tag}")))?;
+        let kind =
+            FeatureKind::from_u8(kind_tag).ok_or_else(|| BlobError::Invalid(format!("feature kind {kind_tag}")))?;
         let _pad = r.u8()?;
         let (dim, k) = (r.u32()? as usize, r.u32()? as usize);
         let need = dim.checked_mul(k).and_then(|v| v.checked_mul(4)).and_then(|v| v.checked_add(20));

@@ -12,8 +12,8 @@ use crate::error::FeatureError;
 use crate::types::{Descriptors, FeatureExtractor, FeatureKind, Features, Keypoint, check_grey};
 use crate::xfeat_post::{RawOutputs, detect};
 use opencv::core::{Mat, Size};
-use opencv::prelude::*;
 use opencv::imgproc;
+use opencv::prelude::*;
 use ort::environment::Environment;
 use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
@@ -82,7 +82,10 @@ impl XFeatExtractor {
     fn preprocess(grey: &Mat) -> Result<(Vec<f32>, f32, usize, usize), FeatureError> {
         let (w, h) = (grey.cols() as usize, grey.rows() as usize);
         let s = (INPUT_SIZE as f32 / w as f32).min(INPUT_SIZE as f32 / h as f32);
-        let (nw, nh) = (((w as f32 * s).round() as usize).clamp(1, INPUT_SIZE), ((h as f32 * s).round() as usize).clamp(1, INPUT_SIZE));
+        let (nw, nh) = (
+            ((w as f32 * s).round() as usize).clamp(1, INPUT_SIZE),
+            ((h as f32 * s).round() as usize).clamp(1, INPUT_SIZE),
+        );
         let img = if (nw, nh) == (w, h) {
             grey.try_clone()?
         } else {
@@ -148,7 +151,14 @@ impl FeatureExtractor for XFeatExtractor {
         let mut keypoints = Vec::with_capacity(dets.len());
         let mut flat = Vec::with_capacity(dets.len() * dim);
         for d in dets {
-            keypoints.push(Keypoint { x: d.x / scale, y: d.y / scale, size: 8.0 / scale, angle: -1.0, response: d.score, octave: 0 });
+            keypoints.push(Keypoint {
+                x: d.x / scale,
+                y: d.y / scale,
+                size: 8.0 / scale,
+                angle: -1.0,
+                response: d.score,
+                octave: 0,
+            });
             flat.extend_from_slice(&d.desc);
         }
         Ok(Features { kind: FeatureKind::XFeat, keypoints, descriptors: Descriptors::Float(flat, dim) })

@@ -80,7 +80,13 @@ fn bilinear(plane: &[f32], hc: usize, wc: usize, x: f32, y: f32, w: usize, h: us
 }
 
 /// Detections inside `valid_w x valid_h` (the un-padded part), best first, at most `top_k`.
-pub(crate) fn detect(raw: &RawOutputs<'_>, threshold: f32, top_k: usize, valid_w: usize, valid_h: usize) -> Vec<Detection> {
+pub(crate) fn detect(
+    raw: &RawOutputs<'_>,
+    threshold: f32,
+    top_k: usize,
+    valid_w: usize,
+    valid_h: usize,
+) -> Vec<Detection> {
     let (h, w) = (raw.hc * 8, raw.wc * 8);
     let heat = heatmap(raw);
     const R: usize = 2; // 5x5 window

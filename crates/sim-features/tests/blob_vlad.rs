@@ -2,8 +2,8 @@
 
 use proptest::prelude::*;
 use sim_features::{
-    AnchorFeatures, BlobError, DescriptorEncoding, Descriptors, FeatureKind, Features, GlobalEncoder, HashedBow, Keypoint,
-    Retrieval, Vocabulary,
+    AnchorFeatures, BlobError, DescriptorEncoding, Descriptors, FeatureKind, Features, GlobalEncoder, HashedBow,
+    Keypoint, Retrieval, Vocabulary,
 };
 
 struct Rng(u64);
@@ -53,7 +53,9 @@ fn anchor_round_trip_all_kinds() {
         if !kind.is_binary() {
             let q = AnchorFeatures::from_bytes(&a.to_bytes(DescriptorEncoding::I8)).expect("i8");
             assert_eq!((q.keypoints.clone(), q.points.clone()), (a.keypoints.clone(), a.points.clone()));
-            let (Descriptors::Float(x, _), Descriptors::Float(y, _)) = (&q.descriptors, &a.descriptors) else { panic!() };
+            let (Descriptors::Float(x, _), Descriptors::Float(y, _)) = (&q.descriptors, &a.descriptors) else {
+                panic!()
+            };
             assert!(x.iter().zip(y).all(|(p, r)| (p - r).abs() <= 0.5 / 127.0 + 1e-6));
         }
     }
@@ -127,7 +129,8 @@ fn vlad_ranks_the_right_anchor_first() {
     vb[30] ^= 1;
     assert_eq!(Vocabulary::from_bytes(&vb), Err(BlobError::Checksum));
     for enc in [GlobalEncoder::Vlad(voc2), GlobalEncoder::Hashed(HashedBow::new(FeatureKind::XFeat))] {
-        let db: Vec<(usize, _)> = anchors.iter().enumerate().map(|(i, d)| (i, enc.encode(d).expect("encode"))).collect();
+        let db: Vec<(usize, _)> =
+            anchors.iter().enumerate().map(|(i, d)| (i, enc.encode(d).expect("encode"))).collect();
         for p in 0..8 {
             let q = enc.encode(&place_descriptors(&words, dim, p, 200, &mut rng)).expect("encode");
             let ranked = Retrieval::rank(&q, &db, 3);

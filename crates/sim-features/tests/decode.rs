@@ -1,6 +1,6 @@
 //! Decoding: round trip, empty, corrupt, pixel budget.
 
-use opencv::core::{Mat, Scalar, Vector, CV_8UC3};
+use opencv::core::{CV_8UC3, Mat, Scalar, Vector};
 use opencv::prelude::*;
 use sim_features::{ColorMode, DEFAULT_MAX_PIXELS, DecodeError, ImageFormat, decode, probe};
 

@@ -9,7 +9,7 @@ mod common {
 }
 
 use common::tum::{self, Dataset};
-use opencv::core::{Mat, Scalar, CV_8UC1};
+use opencv::core::{CV_8UC1, Mat, Scalar};
 use opencv::prelude::*;
 use sim_features::{
     Descriptors, FeatureExtractor, FeatureKind, MatchOptions, OrbExtractor, SiftConfig, SiftExtractor, XFeatConfig,
@@ -94,7 +94,11 @@ fn sift_upsample_keeps_keypoint_positions() {
         let mut r: Vec<f32> = off.iter().map(|o| (o.0 + 0.25).hypot(o.1 + 0.25)).collect();
         r.sort_by(f32::total_cmp);
         let med = r.get(r.len() / 2).copied().unwrap_or(f32::INFINITY);
-        println!("upsample {u}: {} features, {} matches to upsample 2, mean offset ({dx:.3}, {dy:.3}) px, median residual {med:.3} px", f.len(), m.len());
+        println!(
+            "upsample {u}: {} features, {} matches to upsample 2, mean offset ({dx:.3}, {dy:.3}) px, median residual {med:.3} px",
+            f.len(),
+            m.len()
+        );
         assert!(m.len() >= 200, "{} matches", m.len());
         assert!((dx + 0.25).abs() < 0.1 && (dy + 0.25).abs() < 0.1, "mean offset ({dx}, {dy}) px");
         assert!(med < 0.3, "median residual {med} px");

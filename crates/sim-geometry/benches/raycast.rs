@@ -114,7 +114,12 @@ fn bench_raycast<M: Measurement>(c: &mut Criterion<M>) {
         };
         g.throughput(Throughput::Elements(few as u64));
         g.bench_function(BenchmarkId::new("brute_force_algorithm1", label), |b| {
-            b.iter(|| rnd[..few].iter().filter(|r| brute_force_intersect(&mesh, black_box(r), f64::INFINITY).is_some()).count())
+            b.iter(|| {
+                rnd[..few]
+                    .iter()
+                    .filter(|r| brute_force_intersect(&mesh, black_box(r), f64::INFINITY).is_some())
+                    .count()
+            })
         });
         g.finish();
     }

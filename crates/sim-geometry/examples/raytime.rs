@@ -37,7 +37,9 @@ fn main() {
         (st >> 11) as f64 / (1u64 << 53) as f64
     };
     let random: Vec<Ray> = (0..100_000)
-        .map(|_| Ray::new(Point3::new(r() * s, r() * s, 10.0 + 20.0 * r()), Vector3::new(r() - 0.5, r() - 0.5, -0.2 - r())))
+        .map(|_| {
+            Ray::new(Point3::new(r() * s, r() * s, 10.0 + 20.0 * r()), Vector3::new(r() - 0.5, r() - 0.5, -0.2 - r()))
+        })
         .collect();
     // Coherent: 316x316 grid of rays from a virtual camera above the terrain centre.
     let eye = Point3::new(0.5 * s, -0.1 * s, 0.3 * s + 5.0);
@@ -57,7 +59,11 @@ fn main() {
             reps += 1;
         }
         let secs = (cpu_ns() - c0) as f64 * 1e-9;
-        println!("{name}: {:.3} Mrays/cpu-s (hit rate {:.2})", (reps * rays.len()) as f64 / secs * 1e-6, hits as f64 / (reps * rays.len()) as f64);
+        println!(
+            "{name}: {:.3} Mrays/cpu-s (hit rate {:.2})",
+            (reps * rays.len()) as f64 / secs * 1e-6,
+            hits as f64 / (reps * rays.len()) as f64
+        );
         let c0 = cpu_ns();
         let mut reps = 0;
         while cpu_ns() - c0 < 1_500_000_000 {

@@ -129,7 +129,12 @@ pub fn triangulate_polygon(poly: &[Point2<f64>]) -> Vec<[Point2<f64>; 3]> {
             }
             !idx.iter().any(|&j| {
                 let p = pts[j];
-                p != a && p != b && p != c && cross(&a, &b, &p) >= 0.0 && cross(&b, &c, &p) >= 0.0 && cross(&c, &a, &p) >= 0.0
+                p != a
+                    && p != b
+                    && p != c
+                    && cross(&a, &b, &p) >= 0.0
+                    && cross(&b, &c, &p) >= 0.0
+                    && cross(&c, &a, &p) >= 0.0
             })
         });
         match ear {

@@ -387,4 +387,3 @@ impl Bvh {
         out
     }
 }
-

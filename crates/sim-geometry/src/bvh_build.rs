@@ -139,7 +139,8 @@ pub(crate) fn build(mesh: TriMesh) -> Bvh {
         work.push((left, start, start + mid, depth + 1));
     }
     let node_count = nodes.len() - 1;
-    let pairs: Vec<NodePair> = nodes.chunks(2).map(|c| NodePair([c[0], c.get(1).copied().unwrap_or_default()])).collect();
+    let pairs: Vec<NodePair> =
+        nodes.chunks(2).map(|c| NodePair([c[0], c.get(1).copied().unwrap_or_default()])).collect();
     drop(nodes);
 
     let mut tris = Vec::with_capacity(prims.len());

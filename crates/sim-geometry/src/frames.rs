@@ -18,9 +18,7 @@ use std::fmt;
 use std::marker::PhantomData;
 use std::ops::Mul;
 
-use nalgebra::{
-    Isometry3, Matrix3, Matrix4, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3,
-};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::{FrameError, FrameMismatch};
 
@@ -120,13 +118,7 @@ impl<A, B> Transform<A, B> {
     /// Builds `T_A_B` from a quaternion `(qw, qx, qy, qz)` (Hamilton, scalar first)
     /// and translation. Fails unless the quaternion has unit norm within
     /// [`UNIT_QUATERNION_TOLERANCE`]; an accepted quaternion is re-normalised.
-    pub fn from_quat_translation(
-        qw: f64,
-        qx: f64,
-        qy: f64,
-        qz: f64,
-        t: Vector3<f64>,
-    ) -> Result<Self, FrameError> {
+    pub fn from_quat_translation(qw: f64, qx: f64, qy: f64, qz: f64, t: Vector3<f64>) -> Result<Self, FrameError> {
         let q = Quaternion::new(qw, qx, qy, qz);
         if !(q.coords.iter().all(|c| c.is_finite()) && t.iter().all(|c| c.is_finite())) {
             return Err(FrameError::NonFinite);

@@ -134,12 +134,18 @@ pub fn box_mesh(min: Point3<f64>, max: Point3<f64>) -> TriMesh {
         v(false, true, true),
     ];
     let triangles = vec![
-        [0, 2, 1], [0, 3, 2], // z = min
-        [4, 5, 6], [4, 6, 7], // z = max
-        [0, 1, 5], [0, 5, 4], // y = min
-        [3, 7, 6], [3, 6, 2], // y = max
-        [0, 4, 7], [0, 7, 3], // x = min
-        [1, 2, 6], [1, 6, 5], // x = max
+        [0, 2, 1],
+        [0, 3, 2], // z = min
+        [4, 5, 6],
+        [4, 6, 7], // z = max
+        [0, 1, 5],
+        [0, 5, 4], // y = min
+        [3, 7, 6],
+        [3, 6, 2], // y = max
+        [0, 4, 7],
+        [0, 7, 3], // x = min
+        [1, 2, 6],
+        [1, 6, 5], // x = max
     ];
     TriMesh { vertices, triangles }
 }

@@ -173,7 +173,11 @@ fn better(a: &(f64, f64, u32), b: &(f64, f64, u32)) -> bool {
 
 /// Brute-force reference for [`PointIndex::closest_point_to_ray`] (same
 /// semantics and tie-breaking), O(n).
-pub fn closest_point_to_ray_brute_force(points: &[Point3<f64>], ray: &Ray, tolerance_m: f64) -> Option<(usize, f64, f64)> {
+pub fn closest_point_to_ray_brute_force(
+    points: &[Point3<f64>],
+    ray: &Ray,
+    tolerance_m: f64,
+) -> Option<(usize, f64, f64)> {
     let n = ray.dir.norm();
     if n <= 0.0 || !n.is_finite() || tolerance_m.is_nan() || tolerance_m < 0.0 {
         return None;

@@ -57,7 +57,14 @@ fn shoelace_sign_and_perimeter() {
     assert_relative_eq!(shoelace_area(&rev), -4.0);
     assert_relative_eq!(perimeter(&sq), 8.0);
     // Non-convex L shape: ear clipping covers exactly the shoelace area.
-    let l = [Point2::new(0.0, 0.0), Point2::new(3.0, 0.0), Point2::new(3.0, 1.0), Point2::new(1.0, 1.0), Point2::new(1.0, 3.0), Point2::new(0.0, 3.0)];
+    let l = [
+        Point2::new(0.0, 0.0),
+        Point2::new(3.0, 0.0),
+        Point2::new(3.0, 1.0),
+        Point2::new(1.0, 1.0),
+        Point2::new(1.0, 3.0),
+        Point2::new(0.0, 3.0),
+    ];
     let tris = triangulate_polygon(&l);
     assert_eq!(tris.len(), 4);
     let s: f64 = tris.iter().map(|t| shoelace_area(t)).sum();
@@ -73,7 +80,12 @@ fn plane_fit_errors_and_residuals() {
     let nan = [Point3::origin(), Point3::new(f64::NAN, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
     assert_eq!(fit_plane(&nan).unwrap_err(), GeometryError::NonFinite);
     // Square with corners alternately at z = ±0.01: rms = max = 0.01.
-    let pts = [Point3::new(0.0, 0.0, 0.01), Point3::new(1.0, 0.0, -0.01), Point3::new(1.0, 1.0, 0.01), Point3::new(0.0, 1.0, -0.01)];
+    let pts = [
+        Point3::new(0.0, 0.0, 0.01),
+        Point3::new(1.0, 0.0, -0.01),
+        Point3::new(1.0, 1.0, 0.01),
+        Point3::new(0.0, 1.0, -0.01),
+    ];
     let p = fit_plane(&pts).unwrap();
     assert_relative_eq!(p.rms_residual, 0.01, epsilon = 1e-12);
     assert_relative_eq!(p.max_residual, 0.01, epsilon = 1e-12);
@@ -90,11 +102,23 @@ fn surface_area_on_flat_and_tilted_mesh() {
         }
         m
     };
-    let sq = [Point3::new(2.0, 3.0, 0.0), Point3::new(7.0, 3.0, 0.0), Point3::new(7.0, 5.0, 0.0), Point3::new(2.0, 5.0, 0.0)];
+    let sq = [
+        Point3::new(2.0, 3.0, 0.0),
+        Point3::new(7.0, 3.0, 0.0),
+        Point3::new(7.0, 5.0, 0.0),
+        Point3::new(2.0, 5.0, 0.0),
+    ];
     let s = surface_area_inside(&flat, &sq, 1.0).unwrap();
     assert_relative_eq!(s.area_m2, 10.0, epsilon = 1e-9);
     // Non-convex boundary (L) with a boundary cutting through triangles.
-    let l = [Point3::new(0.5, 0.5, 0.0), Point3::new(3.5, 0.5, 0.0), Point3::new(3.5, 1.5, 0.0), Point3::new(1.5, 1.5, 0.0), Point3::new(1.5, 3.5, 0.0), Point3::new(0.5, 3.5, 0.0)];
+    let l = [
+        Point3::new(0.5, 0.5, 0.0),
+        Point3::new(3.5, 0.5, 0.0),
+        Point3::new(3.5, 1.5, 0.0),
+        Point3::new(1.5, 1.5, 0.0),
+        Point3::new(1.5, 3.5, 0.0),
+        Point3::new(0.5, 3.5, 0.0),
+    ];
     assert_relative_eq!(surface_area_inside(&flat, &l, 1.0).unwrap().area_m2, 5.0, epsilon = 1e-9);
     // Corrugated roof z = 0.5 * (x mod 2 ridge) : boundary on the plane z≈0.25.
     let mut roof = TriMesh { vertices: vec![], triangles: vec![] };
@@ -108,7 +132,12 @@ fn surface_area_on_flat_and_tilted_mesh() {
         roof.triangles.push([a, c, d]);
         roof.triangles.push([a, d, b]);
     }
-    let bnd = [Point3::new(0.0, 0.0, 0.25), Point3::new(8.0, 0.0, 0.25), Point3::new(8.0, 4.0, 0.25), Point3::new(0.0, 4.0, 0.25)];
+    let bnd = [
+        Point3::new(0.0, 0.0, 0.25),
+        Point3::new(8.0, 0.0, 0.25),
+        Point3::new(8.0, 4.0, 0.25),
+        Point3::new(0.0, 4.0, 0.25),
+    ];
     let s = surface_area_inside(&roof, &bnd, 1.0).unwrap();
     let slope_len = (1.0f64 + 0.25).sqrt();
     assert_relative_eq!(s.area_m2, 8.0 * slope_len * 4.0, epsilon = 1e-9);

@@ -42,7 +42,8 @@ fn check_same(mesh: &TriMesh, bvh: &Bvh, ray: &Ray, t_max: f64) {
             assert!((a.t - b.t).abs() <= 1e-9 * (1.0 + b.t), "t {} vs {}", a.t, b.t);
             if a.triangle != b.triangle {
                 // Only acceptable as an exact tie: the BVH's triangle must be hit at the same t.
-                let only = TriMesh { vertices: mesh.vertices.clone(), triangles: vec![mesh.triangles[a.triangle as usize]] };
+                let only =
+                    TriMesh { vertices: mesh.vertices.clone(), triangles: vec![mesh.triangles[a.triangle as usize]] };
                 let h = brute_force_intersect(&only, ray, f64::INFINITY).expect("tie triangle hit");
                 assert!((h.t - b.t).abs() <= 1e-9 * (1.0 + b.t));
             }
@@ -109,7 +110,8 @@ fn inside_box_every_ray_hits_watertight() {
         let ray = Ray::new(Point3::new(0.1, 0.2, 0.3), d);
         let h = bvh.intersect(&ray, f64::INFINITY).expect("closed box must be hit");
         let p = h.point(&ray);
-        let on_face = (p.x.abs() - 1.0).abs() < 1e-9 || (p.y.abs() - 2.0).abs() < 1e-9 || (p.z.abs() - 3.0).abs() < 1e-9;
+        let on_face =
+            (p.x.abs() - 1.0).abs() < 1e-9 || (p.y.abs() - 2.0).abs() < 1e-9 || (p.z.abs() - 3.0).abs() < 1e-9;
         assert!(on_face, "{p:?}");
     }
     // Diagonal rays through edges/corners.
@@ -140,7 +142,10 @@ fn hit_fields_and_batch() {
 
 #[test]
 fn invalid_and_empty_meshes_do_not_panic() {
-    let bad = TriMesh { vertices: vec![Point3::origin(), Point3::new(f64::NAN, 0.0, 0.0)], triangles: vec![[0, 1, 5], [0, 1, 1]] };
+    let bad = TriMesh {
+        vertices: vec![Point3::origin(), Point3::new(f64::NAN, 0.0, 0.0)],
+        triangles: vec![[0, 1, 5], [0, 1, 1]],
+    };
     let bvh = Bvh::build(&bad);
     let ray = Ray::new(Point3::new(0.0, 0.0, -1.0), Vector3::z());
     assert!(bvh.intersect(&ray, f64::INFINITY).is_none());
@@ -176,7 +181,9 @@ fn large_batch_matches_single_ray_results() {
     let bvh = Bvh::build(&mesh);
     let mut r = rng(5);
     let rays: Vec<Ray> = (0..5000)
-        .map(|_| Ray::new(Point3::new(r() * 40.0, r() * 40.0, 5.0 + r() * 5.0), Vector3::new(r() - 0.5, r() - 0.5, -r())))
+        .map(|_| {
+            Ray::new(Point3::new(r() * 40.0, r() * 40.0, 5.0 + r() * 5.0), Vector3::new(r() - 0.5, r() - 0.5, -r()))
+        })
         .collect();
     let single: Vec<_> = rays.iter().map(|ray| bvh.intersect(ray, f64::INFINITY)).collect();
     assert_eq!(bvh.intersect_batch(&rays, f64::INFINITY), single);

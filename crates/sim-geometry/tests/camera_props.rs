@@ -86,10 +86,8 @@ fn axis_conventions() {
 #[test]
 fn ray_through_pixel_and_projection_matrix() {
     let c = cam(typical_distortion());
-    let pose: Transform<MapQuery, CamQuery> = Transform::from_parts(
-        UnitQuaternion::from_euler_angles(0.1, -0.3, 0.7),
-        Vector3::new(1.0, 2.0, 3.0),
-    );
+    let pose: Transform<MapQuery, CamQuery> =
+        Transform::from_parts(UnitQuaternion::from_euler_angles(0.1, -0.3, 0.7), Vector3::new(1.0, 2.0, 3.0));
     let px = Point2::new(100.0, 400.0);
     let ray = c.ray_through_pixel(&pose, &px);
     let world = ray.at(4.0);

@@ -5,15 +5,12 @@
 use approx::assert_relative_eq;
 use nalgebra::{Isometry3, Matrix4, Point3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use sim_geometry::frames::{
-    Transform, alignment_from_msl_p3p, alignment_from_ssl, msl_point_in_query_camera,
-};
+use sim_geometry::frames::{Transform, alignment_from_msl_p3p, alignment_from_ssl, msl_point_in_query_camera};
 use sim_geometry::{CamQuery, CamRef, FrameError, MapQuery, MapRef, NamedTransform};
 
 fn arb_tf<A: 'static, B: 'static>() -> impl Strategy<Value = Transform<A, B>> {
-    (-3.2f64..3.2, -1.5f64..1.5, -3.2f64..3.2, prop::array::uniform3(-100.0f64..100.0)).prop_map(|(r, p, y, t)| {
-        Transform::from_parts(UnitQuaternion::from_euler_angles(r, p, y), Vector3::from(t))
-    })
+    (-3.2f64..3.2, -1.5f64..1.5, -3.2f64..3.2, prop::array::uniform3(-100.0f64..100.0))
+        .prop_map(|(r, p, y, t)| Transform::from_parts(UnitQuaternion::from_euler_angles(r, p, y), Vector3::from(t)))
 }
 
 fn close<A, B>(a: &Transform<A, B>, b: &Transform<A, B>) -> bool {
@@ -119,7 +116,10 @@ fn msl_eq_5_2_and_p3p_composition() {
         UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2),
         Vector3::zeros(),
     );
-    let t_mq_mr = Transform::<MapQuery, MapRef>::from_parts(UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3), Vector3::new(1.0, 2.0, 3.0));
+    let t_mq_mr = Transform::<MapQuery, MapRef>::from_parts(
+        UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3),
+        Vector3::new(1.0, 2.0, 3.0),
+    );
     let x = Point3::new(4.0, -1.0, 2.0);
     let pc = msl_point_in_query_camera(&t_cqi_mq, &t_mq_mr, &x);
     assert_relative_eq!(pc, t_cqi_mq.transform_point(&t_mq_mr.transform_point(&x)), epsilon = 1e-12);

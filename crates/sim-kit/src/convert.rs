@@ -181,5 +181,6 @@ pub fn enum_value<E: TryFrom<i32>>(field: &str, v: i32, allow_unspecified: bool)
     if v == 0 && !allow_unspecified {
         return Err(ConvertError::Invalid { field: field.into(), message: "required".into() });
     }
-    E::try_from(v).map_err(|_| ConvertError::Invalid { field: field.into(), message: format!("unknown enum value {v}") })
+    E::try_from(v)
+        .map_err(|_| ConvertError::Invalid { field: field.into(), message: format!("unknown enum value {v}") })
 }

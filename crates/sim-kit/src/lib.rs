@@ -21,5 +21,5 @@ pub mod telemetry;
 
 pub use config::ServerArgs;
 pub use principal::{Principal, Role};
-pub use server::{serve, ServeOptions};
+pub use server::{ServeOptions, serve};
 pub use tokio_util::sync::CancellationToken;

@@ -32,7 +32,8 @@ pub fn parse<'a>(
     collections: &[&str],
     allow_wildcard_last: bool,
 ) -> Result<Vec<&'a str>, NameError> {
-    let pattern = || collections.iter().map(|c| format!("{c}/{{{}}}", c.trim_end_matches('s'))).collect::<Vec<_>>().join("/");
+    let pattern =
+        || collections.iter().map(|c| format!("{c}/{{{}}}", c.trim_end_matches('s'))).collect::<Vec<_>>().join("/");
     let parts: Vec<&str> = name.split('/').collect();
     if parts.len() != collections.len() * 2 {
         return Err(NameError::Pattern { field, pattern: pattern(), got: name.to_string() });

@@ -12,8 +12,8 @@ use base64::Engine as _;
 use hmac::{Hmac, Mac};
 use serde::{Deserialize, Serialize};
 use sha2::Sha256;
-use tonic::metadata::MetadataMap;
 use tonic::Status;
+use tonic::metadata::MetadataMap;
 
 /// Metadata key of the encoded principal.
 pub const PRINCIPAL_HEADER: &str = "x-sim-principal";
@@ -77,9 +77,7 @@ impl Role {
                     || service == s::SEGMENTATION
                     || service == s::SESSION
                     || (service == s::MAP_STORE
-                        && ["Inspection", "Annotation", "Alignment", "Panorama"]
-                            .iter()
-                            .any(|r| method.ends_with(r)))
+                        && ["Inspection", "Annotation", "Alignment", "Panorama"].iter().any(|r| method.ends_with(r)))
             }
             Role::Robot => {
                 service == s::LOCALIZATION
@@ -115,10 +113,7 @@ impl Principal {
         if self.can_access_site(site) {
             Ok(())
         } else {
-            Err(Status::permission_denied(format!(
-                "principal {} may not access site {site:?}",
-                self.subject
-            )))
+            Err(Status::permission_denied(format!("principal {} may not access site {site:?}", self.subject)))
         }
     }
 
@@ -127,10 +122,7 @@ impl Principal {
         if self.role == Role::Admin || self.sites.iter().any(|s| s == "*") {
             Ok(())
         } else {
-            Err(Status::permission_denied(format!(
-                "principal {} is limited to sites {:?}",
-                self.subject, self.sites
-            )))
+            Err(Status::permission_denied(format!("principal {} is limited to sites {:?}", self.subject, self.sites)))
         }
     }
 

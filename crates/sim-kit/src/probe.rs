@@ -3,8 +3,8 @@
 
 use std::time::Duration;
 
-use tonic_health::pb::health_client::HealthClient;
 use tonic_health::pb::HealthCheckRequest;
+use tonic_health::pb::health_client::HealthClient;
 
 /// If the first CLI argument is `probe`, checks the health of the server
 /// listening at `$addr_env` (or `default_addr`) and returns the process exit

@@ -86,7 +86,10 @@ type Layers = tower::ServiceBuilder<
         tower::layer::util::Stack<
             ResourceExhaustedLayer,
             tower::layer::util::Stack<
-                tower_http::trace::TraceLayer<tower_http::classify::SharedClassifier<tower_http::classify::GrpcErrorsAsFailures>, RpcSpan>,
+                tower_http::trace::TraceLayer<
+                    tower_http::classify::SharedClassifier<tower_http::classify::GrpcErrorsAsFailures>,
+                    RpcSpan,
+                >,
                 tower::layer::util::Identity,
             >,
         >,
@@ -130,7 +133,9 @@ impl SimServer {
     pub fn local_service(&self) -> LocalService {
         let routes = self.routes.clone().routes();
         let svc = layers(self.name, self.limit.clone()).service(routes);
-        BoxCloneSyncService::new(tower::ServiceExt::<Request<Body>>::map_response(svc, |r: Response<_>| r.map(Body::new)))
+        BoxCloneSyncService::new(tower::ServiceExt::<Request<Body>>::map_response(svc, |r: Response<_>| {
+            r.map(Body::new)
+        }))
     }
 
     /// The health reporter, for servers that report other services' status
@@ -232,12 +237,9 @@ impl SimServer {
 
 /// Binds `addr` (port 0 picks a free port).
 pub async fn bind(addr: &str) -> Result<(TcpListener, SocketAddr), ServeError> {
-    let listener = TcpListener::bind(addr)
-        .await
-        .map_err(|source| ServeError::Bind { addr: addr.to_string(), source })?;
-    let local = listener
-        .local_addr()
-        .map_err(|source| ServeError::Bind { addr: addr.to_string(), source })?;
+    let listener =
+        TcpListener::bind(addr).await.map_err(|source| ServeError::Bind { addr: addr.to_string(), source })?;
+    let local = listener.local_addr().map_err(|source| ServeError::Bind { addr: addr.to_string(), source })?;
     Ok((listener, local))
 }
 

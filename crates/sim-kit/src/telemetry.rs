@@ -1,7 +1,7 @@
 //! Tracing initialisation. Spans are named `svc.component.op`; messages are
 //! lowercase with values in fields (Quickwit's CODE_STYLE).
 
-use tracing_subscriber::{fmt, EnvFilter};
+use tracing_subscriber::{EnvFilter, fmt};
 
 /// Log output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

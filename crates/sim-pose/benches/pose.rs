@@ -9,20 +9,9 @@ use sim_pose::{Camera, Observation, RansacOptions, estimate_pose, gp3p_into, p3p
 use std::hint::black_box;
 
 fn random_pose(r: &mut StdRng) -> Isometry3<f64> {
-    let axis = Vector3::new(
-        r.random_range(-1.0..1.0),
-        r.random_range(-1.0..1.0),
-        r.random_range(-1.0..1.0),
-    );
-    let t = Vector3::new(
-        r.random_range(-2.0..2.0),
-        r.random_range(-2.0..2.0),
-        r.random_range(-2.0..2.0),
-    );
-    Isometry3::from_parts(
-        Translation3::from(t),
-        UnitQuaternion::from_scaled_axis(axis * 1.5),
-    )
+    let axis = Vector3::new(r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0));
+    let t = Vector3::new(r.random_range(-2.0..2.0), r.random_range(-2.0..2.0), r.random_range(-2.0..2.0));
+    Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_scaled_axis(axis * 1.5))
 }
 
 fn point_in_view(r: &mut StdRng, cw: &Isometry3<f64>) -> (Point3<f64>, Unit<Vector3<f64>>) {
@@ -65,18 +54,11 @@ fn bench_gp3p(c: &mut Criterion) {
             let mut d = [Unit::new_normalize(Vector3::z()); 3];
             let mut x = [Point3::origin(); 3];
             for i in 0..3 {
-                let cpos = Vector3::new(
-                    r.random_range(-0.5..0.5),
-                    r.random_range(-0.5..0.5),
-                    r.random_range(-0.5..0.5),
-                );
+                let cpos =
+                    Vector3::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), r.random_range(-0.5..0.5));
                 let rc = Isometry3::from_parts(
                     Translation3::from(cpos),
-                    UnitQuaternion::from_scaled_axis(Vector3::new(
-                        0.0,
-                        r.random_range(-1.0..1.0),
-                        0.0,
-                    )),
+                    UnitQuaternion::from_scaled_axis(Vector3::new(0.0, r.random_range(-1.0..1.0), 0.0)),
                 );
                 let (p, b) = point_in_view(&mut r, &(rc.inverse() * gt));
                 o[i] = Point3::from(cpos);
@@ -105,23 +87,11 @@ fn scene(r: &mut StdRng, cameras: &[Camera], n: usize, f: f64) -> Vec<Observatio
             let camera = i % cameras.len();
             let cw = cameras[camera].rig_from_camera.inverse() * gt;
             let (mut p, b) = point_in_view(r, &cw);
-            let b = Unit::new_normalize(Vector3::new(
-                b.x / b.z + gauss(r) / f,
-                b.y / b.z + gauss(r) / f,
-                1.0,
-            ));
+            let b = Unit::new_normalize(Vector3::new(b.x / b.z + gauss(r) / f, b.y / b.z + gauss(r) / f, 1.0));
             if i % 2 == 1 {
-                p += Vector3::new(
-                    r.random_range(-3.0..3.0),
-                    r.random_range(-3.0..3.0),
-                    r.random_range(-3.0..3.0),
-                );
+                p += Vector3::new(r.random_range(-3.0..3.0), r.random_range(-3.0..3.0), r.random_range(-3.0..3.0));
             }
-            Observation {
-                camera,
-                bearing: b,
-                point: p,
-            }
+            Observation { camera, bearing: b, point: p }
         })
         .collect()
 }
@@ -139,17 +109,10 @@ fn bench_ransac(c: &mut Criterion) {
     let central = [Camera::pinhole(Isometry3::identity(), 600.0, 600.0)];
     let obs = scene(&mut r, &central, 1000, 600.0);
     if let Ok(e) = estimate_pose(&central, &obs, &opts) {
-        eprintln!(
-            "central: inliers {} rms {:.3} px, {} iterations",
-            e.num_inliers, e.rms_error, e.iterations
-        );
+        eprintln!("central: inliers {} rms {:.3} px, {} iterations", e.num_inliers, e.rms_error, e.iterations);
     }
     c.bench_function("lo_ransac_refine_1000_50pct_pinhole", |b| {
-        b.iter(|| {
-            black_box(
-                estimate_pose(black_box(&central), black_box(&obs), &opts).map(|e| e.num_inliers),
-            )
-        })
+        b.iter(|| black_box(estimate_pose(black_box(&central), black_box(&obs), &opts).map(|e| e.num_inliers)))
     });
 
     let rig: Vec<Camera> = (0..3)
@@ -167,15 +130,10 @@ fn bench_ransac(c: &mut Criterion) {
         .collect();
     let obs = scene(&mut r, &rig, 1000, 600.0);
     if let Ok(e) = estimate_pose(&rig, &obs, &opts) {
-        eprintln!(
-            "rig: inliers {} rms {:.3} px, {} iterations",
-            e.num_inliers, e.rms_error, e.iterations
-        );
+        eprintln!("rig: inliers {} rms {:.3} px, {} iterations", e.num_inliers, e.rms_error, e.iterations);
     }
     c.bench_function("lo_ransac_refine_1000_50pct_rig3_gp3p", |b| {
-        b.iter(|| {
-            black_box(estimate_pose(black_box(&rig), black_box(&obs), &opts).map(|e| e.num_inliers))
-        })
+        b.iter(|| black_box(estimate_pose(black_box(&rig), black_box(&obs), &opts).map(|e| e.num_inliers)))
     });
 }
 

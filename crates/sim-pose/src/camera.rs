@@ -40,18 +40,12 @@ pub struct Camera {
 impl Camera {
     /// A pinhole camera with focal lengths `fx`, `fy` (pixels).
     pub fn pinhole(rig_from_camera: Isometry3<f64>, fx: f64, fy: f64) -> Self {
-        Self {
-            rig_from_camera,
-            model: ErrorModel::Pinhole { fx, fy },
-        }
+        Self { rig_from_camera, model: ErrorModel::Pinhole { fx, fy } }
     }
 
     /// A spherical (angular error) camera.
     pub fn spherical(rig_from_camera: Isometry3<f64>) -> Self {
-        Self {
-            rig_from_camera,
-            model: ErrorModel::Spherical,
-        }
+        Self { rig_from_camera, model: ErrorModel::Spherical }
     }
 }
 
@@ -69,11 +63,7 @@ pub struct Observation {
 
 /// Orthonormal basis `(e1, e2)` of the plane orthogonal to `b`.
 pub(crate) fn tangent_basis(b: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let helper = if b.x.abs() < 0.6 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
+    let helper = if b.x.abs() < 0.6 { Vector3::x() } else { Vector3::y() };
     let e1 = b.cross(&helper).normalize();
     let e2 = b.cross(&e1);
     (e1, e2)
@@ -118,14 +108,7 @@ impl ErrorModel {
                 }
                 let iz = 1.0 / p.z;
                 let r = Vector2::new(fx * (p.x * iz - b.x / b.z), fy * (p.y * iz - b.y / b.z));
-                let j = Matrix2x3::new(
-                    fx * iz,
-                    0.0,
-                    -fx * p.x * iz * iz,
-                    0.0,
-                    fy * iz,
-                    -fy * p.y * iz * iz,
-                );
+                let j = Matrix2x3::new(fx * iz, 0.0, -fx * p.x * iz * iz, 0.0, fy * iz, -fy * p.y * iz * iz);
                 Some((r, j))
             }
             ErrorModel::Spherical => {
@@ -138,11 +121,7 @@ impl ErrorModel {
                 let s = t.norm();
                 let c = b.dot(&n);
                 let theta = s.atan2(c);
-                let scale = if s < 1e-12 {
-                    if c > 0.0 { 1.0 } else { 1e12 }
-                } else {
-                    theta / s
-                };
+                let scale = if s < 1e-12 { if c > 0.0 { 1.0 } else { 1e12 } } else { theta / s };
                 // d n / d p = (I - n nᵀ) / |p|
                 let e1 = (basis.0 - n * basis.0.dot(&n)) / norm;
                 let e2 = (basis.1 - n * basis.1.dot(&n)) / norm;
@@ -154,47 +133,25 @@ impl ErrorModel {
 }
 
 /// Camera-from-world poses of every camera for a rig pose.
-pub(crate) fn camera_from_world(
-    cameras: &[Camera],
-    rig_from_world: &Isometry3<f64>,
-) -> Vec<Isometry3<f64>> {
-    cameras
-        .iter()
-        .map(|c| c.rig_from_camera.inverse() * rig_from_world)
-        .collect()
+pub(crate) fn camera_from_world(cameras: &[Camera], rig_from_world: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+    cameras.iter().map(|c| c.rig_from_camera.inverse() * rig_from_world).collect()
 }
 
 /// Validates observations against the camera list.
-pub(crate) fn validate(
-    cameras: &[Camera],
-    observations: &[Observation],
-) -> Result<(), crate::PoseError> {
+pub(crate) fn validate(cameras: &[Camera], observations: &[Observation]) -> Result<(), crate::PoseError> {
     for (index, o) in observations.iter().enumerate() {
         let Some(cam) = cameras.get(o.camera) else {
-            return Err(crate::PoseError::InvalidCamera {
-                index,
-                camera: o.camera,
-                num_cameras: cameras.len(),
-            });
+            return Err(crate::PoseError::InvalidCamera { index, camera: o.camera, num_cameras: cameras.len() });
         };
         if !(o.bearing.iter().all(|v| v.is_finite()) && o.point.iter().all(|v| v.is_finite())) {
-            return Err(crate::PoseError::InvalidObservation {
-                index,
-                reason: "non-finite bearing or point",
-            });
+            return Err(crate::PoseError::InvalidObservation { index, reason: "non-finite bearing or point" });
         }
         if let ErrorModel::Pinhole { fx, fy } = cam.model {
             if o.bearing.z <= 1e-9 {
-                return Err(crate::PoseError::InvalidObservation {
-                    index,
-                    reason: "pinhole bearing with z <= 0",
-                });
+                return Err(crate::PoseError::InvalidObservation { index, reason: "pinhole bearing with z <= 0" });
             }
             if !(fx > 0.0 && fy > 0.0 && fx.is_finite() && fy.is_finite()) {
-                return Err(crate::PoseError::InvalidObservation {
-                    index,
-                    reason: "non-positive focal length",
-                });
+                return Err(crate::PoseError::InvalidObservation { index, reason: "non-positive focal length" });
             }
         }
     }

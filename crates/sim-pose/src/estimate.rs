@@ -39,14 +39,7 @@ pub struct RansacOptions {
 
 impl Default for RansacOptions {
     fn default() -> Self {
-        Self {
-            threshold: 2.0,
-            confidence: 0.999,
-            max_iterations: 10_000,
-            min_inliers: 12,
-            seed: 0,
-            refine: true,
-        }
+        Self { threshold: 2.0, confidence: 0.999, max_iterations: 10_000, min_inliers: 12, seed: 0, refine: true }
     }
 }
 
@@ -97,9 +90,7 @@ fn dominant_line_support(pts: &[Vector3<f64>], tol: f64) -> usize {
             return 0;
         }
         let u = d / len;
-        pts.iter()
-            .filter(|p| (*p - pts[i] - u * u.dot(&(*p - pts[i]))).norm() <= tol)
-            .count()
+        pts.iter().filter(|p| (*p - pts[i] - u * u.dot(&(*p - pts[i]))).norm() <= tol).count()
     };
     let mut best = 0;
     if n <= 12 {
@@ -127,9 +118,7 @@ fn dominant_line_support(pts: &[Vector3<f64>], tol: f64) -> usize {
 /// off the dominant line (a line plus one or two strays — typically outliers —
 /// fixes the rotation about the line only through those strays); `Ok` with a soft
 /// "weak" flag for nearly collinear configurations.
-pub(crate) fn point_spread<'a>(
-    points: impl Iterator<Item = &'a Point3<f64>>,
-) -> Result<Spread, PoseError> {
+pub(crate) fn point_spread<'a>(points: impl Iterator<Item = &'a Point3<f64>>) -> Result<Spread, PoseError> {
     let pts: Vec<Vector3<f64>> = points.map(|p| p.coords).collect();
     if pts.is_empty() {
         return Err(PoseError::Degenerate(Degeneracy::CoincidentPoints));
@@ -143,8 +132,7 @@ pub(crate) fn point_spread<'a>(
     if n - dominant_line_support(&pts, LINE_TOL_HARD * extent) < MIN_OFF_LINE_HARD {
         return Err(PoseError::Degenerate(Degeneracy::CollinearPoints));
     }
-    let weak =
-        n - dominant_line_support(&pts, LINE_TOL_SOFT * extent) < MIN_OFF_LINE_SOFT.max(n / 10);
+    let weak = n - dominant_line_support(&pts, LINE_TOL_SOFT * extent) < MIN_OFF_LINE_SOFT.max(n / 10);
     Ok(Spread { weak })
 }
 
@@ -174,10 +162,7 @@ impl Estimator for PoseProblem<'_> {
         let x = |i: usize| self.observations[s[i]].point.coords;
         let (e1, e2) = (x(1) - x(0), x(2) - x(0));
         let e3 = x(2) - x(1);
-        let max_edge2 = e1
-            .norm_squared()
-            .max(e2.norm_squared())
-            .max(e3.norm_squared());
+        let max_edge2 = e1.norm_squared().max(e2.norm_squared()).max(e3.norm_squared());
         // Twice the triangle area vs. the squared longest edge: rejects near-collinear
         // and coincident samples (sin of the smallest angle below ~1e-4).
         e1.cross(&e2).norm() <= 1e-4 * max_edge2 || max_edge2 == 0.0
@@ -204,12 +189,7 @@ impl Estimator for PoseProblem<'_> {
     fn errors(&self, model: &Isometry3<f64>, out: &mut [f64]) {
         let cw: Vec<_> = camera_from_world(self.cameras, model)
             .into_iter()
-            .map(|t| {
-                (
-                    t.rotation.to_rotation_matrix().into_inner(),
-                    t.translation.vector,
-                )
-            })
+            .map(|t| (t.rotation.to_rotation_matrix().into_inner(), t.translation.vector))
             .collect();
         for (o, e) in self.observations.iter().zip(out.iter_mut()) {
             let (r, t) = &cw[o.camera];
@@ -219,15 +199,7 @@ impl Estimator for PoseProblem<'_> {
     }
 
     fn local_optimize(&self, model: &Isometry3<f64>, inliers: &[usize]) -> Option<Isometry3<f64>> {
-        refine_indices(
-            self.cameras,
-            self.observations,
-            inliers,
-            model,
-            &self.lo_options,
-        )
-        .ok()
-        .map(|r| r.rig_from_world)
+        refine_indices(self.cameras, self.observations, inliers, model, &self.lo_options).ok().map(|r| r.rig_from_world)
     }
 }
 
@@ -238,11 +210,7 @@ fn common_centre(cameras: &[Camera], observations: &[Observation]) -> Option<Vec
     for o in observations {
         used[o.camera] = true;
     }
-    let mut centres = cameras
-        .iter()
-        .zip(&used)
-        .filter(|(_, u)| **u)
-        .map(|(c, _)| c.rig_from_camera.translation.vector);
+    let mut centres = cameras.iter().zip(&used).filter(|(_, u)| **u).map(|(c, _)| c.rig_from_camera.translation.vector);
     let first = centres.next()?;
     let tol = 1e-9 * (1.0 + first.norm());
     centres.all(|c| (c - first).norm() <= tol).then_some(first)
@@ -261,24 +229,17 @@ pub fn estimate_pose(
     options: &RansacOptions,
 ) -> Result<PoseEstimate, PoseError> {
     if !(options.threshold > 0.0 && options.threshold.is_finite()) {
-        return Err(PoseError::InvalidOptions(
-            "threshold must be positive and finite",
-        ));
+        return Err(PoseError::InvalidOptions("threshold must be positive and finite"));
     }
     if !(options.confidence > 0.0 && options.confidence < 1.0) {
         return Err(PoseError::InvalidOptions("confidence must be in (0, 1)"));
     }
     if options.max_iterations == 0 {
-        return Err(PoseError::InvalidOptions(
-            "max_iterations must be at least 1",
-        ));
+        return Err(PoseError::InvalidOptions("max_iterations must be at least 1"));
     }
     let need = options.min_inliers.max(4);
     if observations.len() < need {
-        return Err(PoseError::TooFewCorrespondences {
-            got: observations.len(),
-            need,
-        });
+        return Err(PoseError::TooFewCorrespondences { got: observations.len(), need });
     }
     validate(cameras, observations)?;
     point_spread(observations.iter().map(|o| &o.point))?;
@@ -292,14 +253,8 @@ pub fn estimate_pose(
             .iter()
             .map(|o| Point3::from(cameras[o.camera].rig_from_camera.translation.vector))
             .collect(),
-        directions: observations
-            .iter()
-            .map(|o| cameras[o.camera].rig_from_camera.rotation * o.bearing)
-            .collect(),
-        lo_options: RefineOptions {
-            max_iterations: 5,
-            ..RefineOptions::default()
-        },
+        directions: observations.iter().map(|o| cameras[o.camera].rig_from_camera.rotation * o.bearing).collect(),
+        lo_options: RefineOptions { max_iterations: 5, ..RefineOptions::default() },
     };
     let cfg = RansacConfig {
         threshold: options.threshold,
@@ -310,10 +265,7 @@ pub fn estimate_pose(
     };
     let best = lo_ransac(&problem, &cfg).ok_or(PoseError::NoModel)?;
     if best.num_inliers < need {
-        return Err(PoseError::TooFewInliers {
-            found: best.num_inliers,
-            need,
-        });
+        return Err(PoseError::TooFewInliers { found: best.num_inliers, need });
     }
 
     let mut pose = best.model;
@@ -322,10 +274,7 @@ pub fn estimate_pose(
     let mut errors = vec![0.0; observations.len()];
     if options.refine {
         let idx: Vec<usize> = (0..inliers.len()).filter(|&i| inliers[i]).collect();
-        let ropts = RefineOptions {
-            loss: RobustLoss::Huber(options.threshold),
-            ..RefineOptions::default()
-        };
+        let ropts = RefineOptions { loss: RobustLoss::Huber(options.threshold), ..RefineOptions::default() };
         if let Ok(r) = refine_indices(cameras, observations, &idx, &pose, &ropts) {
             problem.errors(&r.rig_from_world, &mut errors);
             let score: f64 = errors.iter().map(|e| (e * e).min(t2)).sum();
@@ -337,10 +286,7 @@ pub fn estimate_pose(
     }
     let idx: Vec<usize> = (0..inliers.len()).filter(|&i| inliers[i]).collect();
     if idx.len() < need {
-        return Err(PoseError::TooFewInliers {
-            found: idx.len(),
-            need,
-        });
+        return Err(PoseError::TooFewInliers { found: idx.len(), need });
     }
     let spread = point_spread(idx.iter().map(|&i| &observations[i].point))?;
     // Covariance (and final RMS) at the final pose, without moving it.
@@ -349,10 +295,7 @@ pub fn estimate_pose(
         observations,
         &idx,
         &pose,
-        &RefineOptions {
-            max_iterations: 0,
-            ..RefineOptions::default()
-        },
+        &RefineOptions { max_iterations: 0, ..RefineOptions::default() },
     )?;
     let covariance = require_covariance(&stats)?;
     let scene = idx

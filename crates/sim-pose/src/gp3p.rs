@@ -18,9 +18,7 @@
 //! (congruent) triangles as in Lambda Twist Eq. 22-24.
 
 use crate::poly::{MAX_DEG, Poly};
-use nalgebra::{
-    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
-};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// Solves the generalized P3P problem.
 ///
@@ -47,18 +45,10 @@ pub fn gp3p_into(
 ) {
     out.clear();
     let x = [points[0].coords, points[1].coords, points[2].coords];
-    let d = [
-        directions[0].into_inner(),
-        directions[1].into_inner(),
-        directions[2].into_inner(),
-    ];
+    let d = [directions[0].into_inner(), directions[1].into_inner(), directions[2].into_inner()];
     let dx12 = x[0] - x[1];
     let dx13 = x[0] - x[2];
-    let a_raw = [
-        dx12.norm_squared(),
-        dx13.norm_squared(),
-        (x[1] - x[2]).norm_squared(),
-    ];
+    let a_raw = [dx12.norm_squared(), dx13.norm_squared(), (x[1] - x[2]).norm_squared()];
     let s2 = a_raw[0].max(a_raw[1]).max(a_raw[2]);
     if !(s2 > 0.0 && s2.is_finite()) {
         return;
@@ -107,23 +97,12 @@ pub fn gp3p_into(
     let a = Poly::constant(-2.0 * b23);
     let b = Poly::constant(2.0 * d[1].dot(&o23)).sub(&beta12);
     let c = Poly::constant(-2.0 * d[2].dot(&o23)).sub(&beta13);
-    let dd = Poly::constant(o23.norm_squared() - a23)
-        .sub(&gamma12)
-        .sub(&gamma13);
+    let dd = Poly::constant(o23.norm_squared() - a23).sub(&gamma12).sub(&gamma13);
     // λ3 = -(Bλ2 + D)/(Aλ2 + C) into quadric (1,3): q2 λ2² + q1 λ2 + q0 = 0.
-    let q2 = b
-        .mul(&b)
-        .sub(&beta13.mul(&a).mul(&b))
-        .add(&gamma13.mul(&a).mul(&a));
-    let q1 = b
-        .mul(&dd)
-        .scale(2.0)
-        .sub(&beta13.mul(&b.mul(&c).add(&a.mul(&dd))))
-        .add(&gamma13.mul(&a).mul(&c).scale(2.0));
-    let q0 = dd
-        .mul(&dd)
-        .sub(&beta13.mul(&c).mul(&dd))
-        .add(&gamma13.mul(&c).mul(&c));
+    let q2 = b.mul(&b).sub(&beta13.mul(&a).mul(&b)).add(&gamma13.mul(&a).mul(&a));
+    let q1 =
+        b.mul(&dd).scale(2.0).sub(&beta13.mul(&b.mul(&c).add(&a.mul(&dd)))).add(&gamma13.mul(&a).mul(&c).scale(2.0));
+    let q0 = dd.mul(&dd).sub(&beta13.mul(&c).mul(&dd)).add(&gamma13.mul(&c).mul(&c));
     // Sylvester resultant of (λ2² + β12 λ2 + γ12) and (q2 λ2² + q1 λ2 + q0) in λ2.
     let u = q0.sub(&q2.mul(&gamma12));
     let v = q1.sub(&q2.mul(&beta12));
@@ -189,12 +168,7 @@ fn eq(oij: &Vector3<f64>, di: &Vector3<f64>, dj: &Vector3<f64>, li: f64, lj: f64
 }
 
 /// Newton polishing of the three distance quadrics.
-fn polish(
-    mut l: [f64; 3],
-    o: &[Vector3<f64>; 3],
-    d: &[Vector3<f64>; 3],
-    a: &[f64; 3],
-) -> Option<[f64; 3]> {
+fn polish(mut l: [f64; 3], o: &[Vector3<f64>; 3], d: &[Vector3<f64>; 3], a: &[f64; 3]) -> Option<[f64; 3]> {
     const PAIRS: [(usize, usize); 3] = [(0, 1), (0, 2), (1, 2)];
     let mut fmax = f64::INFINITY;
     for _ in 0..6 {

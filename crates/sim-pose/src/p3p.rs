@@ -11,9 +11,7 @@
 //! This is the P3P step of the SSL/MSL localisation pipeline (thesis Ch. 4,
 //! "P3P RANSAC", and Ch. 5 MSL, minimal solutions of Eq. 5.3).
 
-use nalgebra::{
-    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
-};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// Solves P3P for a calibrated central camera.
 ///
@@ -28,17 +26,9 @@ pub fn p3p(bearings: [Unit<Vector3<f64>>; 3], points: [Point3<f64>; 3]) -> Vec<I
 }
 
 /// Allocation-free variant of [`p3p`]: clears `out` and appends the solutions.
-pub fn p3p_into(
-    bearings: &[Unit<Vector3<f64>>; 3],
-    points: &[Point3<f64>; 3],
-    out: &mut Vec<Isometry3<f64>>,
-) {
+pub fn p3p_into(bearings: &[Unit<Vector3<f64>>; 3], points: &[Point3<f64>; 3], out: &mut Vec<Isometry3<f64>>) {
     out.clear();
-    let y = [
-        bearings[0].into_inner(),
-        bearings[1].into_inner(),
-        bearings[2].into_inner(),
-    ];
+    let y = [bearings[0].into_inner(), bearings[1].into_inner(), bearings[2].into_inner()];
     let x = [points[0].coords, points[1].coords, points[2].coords];
 
     let d12 = x[0] - x[1];
@@ -62,28 +52,8 @@ pub fn p3p_into(
     };
 
     // Eq. 9-10: the two conics D1, D2 (rows/cols ordered λ1, λ2, λ3).
-    let d1 = Matrix3::new(
-        a23,
-        -a23 * b12,
-        0.0,
-        -a23 * b12,
-        a23 - a12,
-        a12 * b23,
-        0.0,
-        a12 * b23,
-        -a12,
-    );
-    let d2 = Matrix3::new(
-        a23,
-        0.0,
-        -a23 * b13,
-        0.0,
-        -a13,
-        a13 * b23,
-        -a23 * b13,
-        a13 * b23,
-        a23 - a13,
-    );
+    let d1 = Matrix3::new(a23, -a23 * b12, 0.0, -a23 * b12, a23 - a12, a12 * b23, 0.0, a12 * b23, -a12);
+    let d2 = Matrix3::new(a23, 0.0, -a23 * b13, 0.0, -a13, a13 * b23, -a23 * b13, a13 * b23, a23 - a13);
 
     // Eq. 12: det(D1 + γ D2) = c3 γ³ + c2 γ² + c1 γ + c0 via adjugate columns.
     let adj = |m: &Matrix3<f64>| {
@@ -149,11 +119,7 @@ pub fn p3p_into(
         let disc = qb * qb - 4.0 * qa * qc;
         if disc >= -TOL_ROOT && qa != 0.0 {
             let sq = disc.max(0.0).sqrt();
-            let mut tau = if qb > 0.0 {
-                2.0 * qc / (-qb - sq)
-            } else {
-                2.0 * qc / (-qb + sq)
-            };
+            let mut tau = if qb > 0.0 { 2.0 * qc / (-qb - sq) } else { 2.0 * qc / (-qb + sq) };
             for _ in 0..2 {
                 if tau > 0.0 && tau.is_finite() {
                     let lambdas = if switch12 {
@@ -218,9 +184,7 @@ fn eig3x3_known0(m: &Matrix3<f64>) -> Option<(Matrix3<f64>, f64, f64)> {
     }
     let mut e = Matrix3::zeros();
     for (col, sig) in [(0usize, sig1), (1usize, sig2)] {
-        let c = sig * sig + m[(0, 0)] * m[(1, 1)]
-            - sig * (m[(0, 0)] + m[(1, 1)])
-            - m[(0, 1)] * m[(0, 1)];
+        let c = sig * sig + m[(0, 0)] * m[(1, 1)] - sig * (m[(0, 0)] + m[(1, 1)]) - m[(0, 1)] * m[(0, 1)];
         let a1 = (sig * m[(0, 2)] + m[(0, 1)] * m[(1, 2)] - m[(0, 2)] * m[(1, 1)]) / c;
         let a2 = (sig * m[(1, 2)] + m[(0, 1)] * m[(0, 2)] - m[(0, 0)] * m[(1, 2)]) / c;
         let n = 1.0 / (1.0 + a1 * a1 + a2 * a2).sqrt();

@@ -23,10 +23,7 @@ impl Poly {
         let mut c = [0.0; MAX_DEG + 1];
         let n = coeffs.len().min(MAX_DEG + 1);
         c[..n].copy_from_slice(&coeffs[..n]);
-        Self {
-            c,
-            deg: n.saturating_sub(1),
-        }
+        Self { c, deg: n.saturating_sub(1) }
     }
 
     pub fn constant(v: f64) -> Self {
@@ -91,10 +88,7 @@ impl Poly {
         for i in 1..=self.deg {
             c[i - 1] = self.c[i] * i as f64;
         }
-        Poly {
-            c,
-            deg: self.deg.saturating_sub(1),
-        }
+        Poly { c, deg: self.deg.saturating_sub(1) }
     }
 
     /// Drops (relatively) negligible leading coefficients.
@@ -181,11 +175,7 @@ fn bracketed(p: &Poly, mut a: f64, mut b: f64, fa: f64) -> f64 {
             b = x;
         }
         let newton = x - f / df;
-        let next = if df != 0.0 && newton > a && newton < b {
-            newton
-        } else {
-            0.5 * (a + b)
-        };
+        let next = if df != 0.0 && newton > a && newton < b { newton } else { 0.5 * (a + b) };
         if (next - x).abs() <= 1e-15 * (1.0 + x.abs()) || (b - a) <= 1e-15 * (1.0 + a.abs()) {
             return next;
         }

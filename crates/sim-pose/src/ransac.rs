@@ -98,11 +98,7 @@ pub fn required_iterations(w: f64, s: usize, confidence: f64, max_iterations: us
         return max_iterations;
     }
     let n = ((1.0 - confidence).ln() / denom).ceil();
-    if !n.is_finite() || n > max_iterations as f64 {
-        max_iterations
-    } else {
-        (n as usize).max(1)
-    }
+    if !n.is_finite() || n > max_iterations as f64 { max_iterations } else { (n as usize).max(1) }
 }
 
 fn msac(errors: &[f64], t2: f64) -> (f64, usize) {
@@ -122,13 +118,7 @@ fn msac(errors: &[f64], t2: f64) -> (f64, usize) {
 
 fn inlier_indices(errors: &[f64], threshold: f64, out: &mut Vec<usize>) {
     out.clear();
-    out.extend(
-        errors
-            .iter()
-            .enumerate()
-            .filter(|(_, e)| **e < threshold)
-            .map(|(i, _)| i),
-    );
+    out.extend(errors.iter().enumerate().filter(|(_, e)| **e < threshold).map(|(i, _)| i));
 }
 
 /// Runs LO-RANSAC. Returns `None` when no sample produced a model or the
@@ -157,9 +147,7 @@ pub fn lo_ransac<E: Estimator>(est: &E, cfg: &RansacConfig) -> Option<RansacResu
     let mut iterations = 0;
     let mut lo_runs = 0;
 
-    while iterations < cfg.max_iterations
-        && (iterations < needed || iterations < cfg.min_iterations)
-    {
+    while iterations < cfg.max_iterations && (iterations < needed || iterations < cfg.min_iterations) {
         iterations += 1;
         let sample = rand::seq::index::sample(&mut rng, n, s).into_vec();
         if est.is_sample_degenerate(&sample) {
@@ -181,26 +169,14 @@ pub fn lo_ransac<E: Estimator>(est: &E, cfg: &RansacConfig) -> Option<RansacResu
                 lo_runs += 1;
                 cand = local_optimization(est, cand, cfg, &mut errors, &mut inl);
             }
-            needed = required_iterations(
-                cand.2 as f64 / n as f64,
-                s,
-                cfg.confidence,
-                cfg.max_iterations,
-            );
+            needed = required_iterations(cand.2 as f64 / n as f64, s, cfg.confidence, cfg.max_iterations);
             best = Some(cand);
         }
     }
     let (model, score, num_inliers) = best?;
     est.errors(&model, &mut errors);
     let inliers: Vec<bool> = errors.iter().map(|e| e * e < t2).collect();
-    Some(RansacResult {
-        model,
-        inliers,
-        num_inliers,
-        score,
-        iterations,
-        lo_runs,
-    })
+    Some(RansacResult { model, inliers, num_inliers, score, iterations, lo_runs })
 }
 
 /// Iterative LO (Chum et al. 2003): refit on inliers at a threshold shrinking
@@ -217,11 +193,7 @@ fn local_optimization<E: Estimator>(
     let k = cfg.lo_threshold_multiplier.max(1.0);
     let steps = cfg.lo_steps;
     for step in 0..steps {
-        let mult = if steps > 1 {
-            k - (k - 1.0) * step as f64 / (steps - 1) as f64
-        } else {
-            1.0
-        };
+        let mult = if steps > 1 { k - (k - 1.0) * step as f64 / (steps - 1) as f64 } else { 1.0 };
         est.errors(&best.0, errors);
         inlier_indices(errors, cfg.threshold * mult, inl);
         if inl.len() <= est.sample_size() {

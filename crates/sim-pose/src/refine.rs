@@ -115,11 +115,7 @@ fn cam_from_rig(cameras: &[Camera]) -> Vec<(Matrix3<f64>, Vector3<f64>, ErrorMod
         .iter()
         .map(|c| {
             let inv = c.rig_from_camera.inverse();
-            (
-                inv.rotation.to_rotation_matrix().into_inner(),
-                inv.translation.vector,
-                c.model,
-            )
+            (inv.rotation.to_rotation_matrix().into_inner(), inv.translation.vector, c.model)
         })
         .collect()
 }
@@ -138,13 +134,9 @@ pub fn refine_pose(
     if let Some(m) = mask
         && m.len() != observations.len()
     {
-        return Err(PoseError::InvalidOptions(
-            "mask length differs from observation count",
-        ));
+        return Err(PoseError::InvalidOptions("mask length differs from observation count"));
     }
-    let idx: Vec<usize> = (0..observations.len())
-        .filter(|&i| mask.is_none_or(|m| m[i]))
-        .collect();
+    let idx: Vec<usize> = (0..observations.len()).filter(|&i| mask.is_none_or(|m| m[i])).collect();
     refine_indices(cameras, observations, &idx, initial, options)
 }
 
@@ -157,22 +149,14 @@ pub(crate) fn refine_indices(
     options: &RefineOptions,
 ) -> Result<RefineResult, PoseError> {
     if idx.len() < 3 {
-        return Err(PoseError::TooFewCorrespondences {
-            got: idx.len(),
-            need: 3,
-        });
+        return Err(PoseError::TooFewCorrespondences { got: idx.len(), need: 3 });
     }
     let cams = cam_from_rig(cameras);
     let obs: Vec<Obs> = idx
         .iter()
         .map(|&i| {
             let o = &observations[i];
-            Obs {
-                cam: o.camera,
-                b: o.bearing.into_inner(),
-                basis: tangent_basis(&o.bearing),
-                x: o.point.coords,
-            }
+            Obs { cam: o.camera, b: o.bearing.into_inner(), basis: tangent_basis(&o.bearing), x: o.point.coords }
         })
         .collect();
 
@@ -236,9 +220,7 @@ pub(crate) fn refine_indices(
     let m = 2 * obs.len();
     let covariance = if m > 6 {
         let sigma2 = wsq / (m - 6) as f64;
-        h.cholesky()
-            .map(|c| c.inverse() * sigma2)
-            .filter(|c| c.iter().all(|v| v.is_finite()))
+        h.cholesky().map(|c| c.inverse() * sigma2).filter(|c| c.iter().all(|v| v.is_finite()))
     } else {
         None
     };
@@ -314,6 +296,5 @@ fn normal_equations(
 
 /// Returns `Degenerate(IllConditioned)` if a covariance is missing.
 pub(crate) fn require_covariance(r: &RefineResult) -> Result<Matrix6<f64>, PoseError> {
-    r.covariance
-        .ok_or(PoseError::Degenerate(Degeneracy::IllConditioned))
+    r.covariance.ok_or(PoseError::Degenerate(Degeneracy::IllConditioned))
 }

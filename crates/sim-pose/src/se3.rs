@@ -24,16 +24,10 @@ pub fn exp(delta: &Vector6<f64>) -> Isometry3<f64> {
         (0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0)
     } else {
         let theta = theta2.sqrt();
-        (
-            (1.0 - theta.cos()) / theta2,
-            (theta - theta.sin()) / (theta2 * theta),
-        )
+        ((1.0 - theta.cos()) / theta2, (theta - theta.sin()) / (theta2 * theta))
     };
     let jac = Matrix3::identity() + wx * a + wx * wx * b;
-    Isometry3::from_parts(
-        Translation3::from(jac * v),
-        UnitQuaternion::from_scaled_axis(w),
-    )
+    Isometry3::from_parts(Translation3::from(jac * v), UnitQuaternion::from_scaled_axis(w))
 }
 
 /// Applies a left perturbation: `exp(δ) · pose`.

@@ -24,11 +24,7 @@ pub struct TriangulationOptions {
 
 impl Default for TriangulationOptions {
     fn default() -> Self {
-        Self {
-            min_parallax_deg: 1.0,
-            max_angular_error: 0.01,
-            iterations: 10,
-        }
+        Self { min_parallax_deg: 1.0, max_angular_error: 0.01, iterations: 10 }
     }
 }
 
@@ -44,9 +40,7 @@ pub struct Triangulated {
 }
 
 /// [`triangulate_with`] with default options (1° parallax, 0.01 rad error).
-pub fn triangulate(
-    views: &[(Isometry3<f64>, Unit<Vector3<f64>>)],
-) -> Result<Triangulated, TriangulationError> {
+pub fn triangulate(views: &[(Isometry3<f64>, Unit<Vector3<f64>>)]) -> Result<Triangulated, TriangulationError> {
     triangulate_with(views, &TriangulationOptions::default())
 }
 
@@ -65,13 +59,8 @@ pub fn triangulate_with(
     let mut centres = Vec::with_capacity(views.len());
     let mut dirs = Vec::with_capacity(views.len());
     for (i, (pose, b)) in views.iter().enumerate() {
-        let ok = pose
-            .translation
-            .vector
-            .iter()
-            .chain(pose.rotation.coords.iter())
-            .chain(b.iter())
-            .all(|v| v.is_finite());
+        let ok =
+            pose.translation.vector.iter().chain(pose.rotation.coords.iter()).chain(b.iter()).all(|v| v.is_finite());
         if !ok {
             return Err(TriangulationError::InvalidInput(i));
         }
@@ -82,10 +71,7 @@ pub fn triangulate_with(
     let min_deg = options.min_parallax_deg;
     let ray_parallax = max_pairwise_angle(&dirs).to_degrees();
     if ray_parallax < min_deg || ray_parallax.is_nan() {
-        return Err(TriangulationError::InsufficientParallax {
-            parallax_deg: ray_parallax,
-            min_deg,
-        });
+        return Err(TriangulationError::InsufficientParallax { parallax_deg: ray_parallax, min_deg });
     }
 
     // N-view midpoint: Σ (I − d dᵀ) X = Σ (I − d dᵀ) c.
@@ -96,25 +82,15 @@ pub fn triangulate_with(
         a += p;
         rhs += p * c;
     }
-    let mut x =
-        a.cholesky()
-            .map(|ch| ch.solve(&rhs))
-            .ok_or(TriangulationError::InsufficientParallax {
-                parallax_deg: ray_parallax,
-                min_deg,
-            })?;
+    let mut x = a
+        .cholesky()
+        .map(|ch| ch.solve(&rhs))
+        .ok_or(TriangulationError::InsufficientParallax { parallax_deg: ray_parallax, min_deg })?;
 
     // Gauss-Newton on the angular residuals.
     let bases: Vec<_> = views.iter().map(|(_, b)| tangent_basis(b)).collect();
     let cost = |x: &Vector3<f64>| -> f64 {
-        views
-            .iter()
-            .map(|(pose, b)| {
-                ErrorModel::Spherical
-                    .error(b, &(pose * Point3::from(*x)).coords)
-                    .powi(2)
-            })
-            .sum()
+        views.iter().map(|(pose, b)| ErrorModel::Spherical.error(b, &(pose * Point3::from(*x)).coords).powi(2)).sum()
     };
     let mut current = cost(&x);
     for _ in 0..options.iterations {
@@ -136,8 +112,7 @@ pub fn triangulate_with(
         let c = cost(&cand);
         if c < current {
             x = cand;
-            let done = current - c <= 1e-15 * current.max(1e-300)
-                || step.norm() <= 1e-15 * (1.0 + x.norm());
+            let done = current - c <= 1e-15 * current.max(1e-300) || step.norm() <= 1e-15 * (1.0 + x.norm());
             current = c;
             if done {
                 break;
@@ -164,10 +139,7 @@ pub fn triangulate_with(
     let rays: Vec<Vector3<f64>> = centres.iter().map(|c| x - c).collect();
     let parallax_deg = max_pairwise_angle(&rays).to_degrees();
     if parallax_deg < min_deg || parallax_deg.is_nan() {
-        return Err(TriangulationError::InsufficientParallax {
-            parallax_deg,
-            min_deg,
-        });
+        return Err(TriangulationError::InsufficientParallax { parallax_deg, min_deg });
     }
     if max_err > options.max_angular_error {
         return Err(TriangulationError::LargeError {
@@ -176,11 +148,7 @@ pub fn triangulate_with(
             max_rad: options.max_angular_error,
         });
     }
-    Ok(Triangulated {
-        point,
-        max_angular_error: max_err,
-        parallax_deg,
-    })
+    Ok(Triangulated { point, max_angular_error: max_err, parallax_deg })
 }
 
 /// Largest angle (radians) between any two vectors.

@@ -6,12 +6,7 @@ use proptest::prelude::*;
 use rand::Rng;
 use sim_pose::gp3p;
 
-type RigProblem = (
-    Isometry3<f64>,
-    [Point3<f64>; 3],
-    [Unit<Vector3<f64>>; 3],
-    [Point3<f64>; 3],
-);
+type RigProblem = (Isometry3<f64>, [Point3<f64>; 3], [Unit<Vector3<f64>>; 3], [Point3<f64>; 3]);
 
 /// Three rays from three different camera centres of a rig (well conditioned).
 fn random_rig_problem(r: &mut rand::rngs::StdRng) -> RigProblem {
@@ -20,11 +15,7 @@ fn random_rig_problem(r: &mut rand::rngs::StdRng) -> RigProblem {
     let mut d = [Unit::new_normalize(Vector3::z()); 3];
     let mut x = [Point3::origin(); 3];
     for i in 0..3 {
-        let c = Point3::new(
-            r.random_range(-0.5..0.5),
-            r.random_range(-0.5..0.5),
-            r.random_range(-0.5..0.5),
-        );
+        let c = Point3::new(r.random_range(-0.5..0.5), r.random_range(-0.5..0.5), r.random_range(-0.5..0.5));
         let rig_from_cam = Isometry3::from_parts(Translation3::from(c.coords), random_rotation(r));
         let cam_from_world = rig_from_cam.inverse() * gt;
         let (pw, b) = point_in_view(r, &cam_from_world, 0.7);
@@ -58,11 +49,7 @@ fn gp3p_handles_central_configuration() {
     for _ in 0..200 {
         let gt = random_pose(&mut r);
         let pts: Vec<_> = (0..3).map(|_| point_in_view(&mut r, &gt, 0.8)).collect();
-        let sols = gp3p(
-            [Point3::origin(); 3],
-            [pts[0].1, pts[1].1, pts[2].1],
-            [pts[0].0, pts[1].0, pts[2].0],
-        );
+        let sols = gp3p([Point3::origin(); 3], [pts[0].1, pts[1].1, pts[2].1], [pts[0].0, pts[1].0, pts[2].0]);
         assert!(best_err(&sols, &gt) < 1e-9);
     }
 }
@@ -83,11 +70,7 @@ fn gp3p_solutions_satisfy_constraints() {
 
 #[test]
 fn gp3p_degenerate_points() {
-    let x = [
-        Point3::new(0.0, 0.0, 5.0),
-        Point3::new(1.0, 0.0, 5.0),
-        Point3::new(2.0, 0.0, 5.0),
-    ];
+    let x = [Point3::new(0.0, 0.0, 5.0), Point3::new(1.0, 0.0, 5.0), Point3::new(2.0, 0.0, 5.0)];
     let d = x.map(|p| Unit::new_normalize(p.coords));
     assert!(gp3p([Point3::origin(); 3], d, x).is_empty());
     let _ = UnitQuaternion::<f64>::identity();

@@ -27,11 +27,7 @@ fn p3p_recovers_random_poses() {
 
 #[test]
 fn p3p_collinear_points_give_no_solution() {
-    let x = [
-        Point3::new(0.0, 0.0, 5.0),
-        Point3::new(1.0, 0.0, 5.0),
-        Point3::new(2.0, 0.0, 5.0),
-    ];
+    let x = [Point3::new(0.0, 0.0, 5.0), Point3::new(1.0, 0.0, 5.0), Point3::new(2.0, 0.0, 5.0)];
     let b = x.map(|p| Unit::new_normalize(p.coords));
     assert!(p3p(b, x).is_empty());
     let dup = [x[0], x[0], x[1]];
@@ -44,10 +40,7 @@ fn p3p_solutions_reproject_exactly() {
     for _ in 0..200 {
         let gt = random_pose(&mut r);
         let pts: Vec<_> = (0..3).map(|_| point_in_view(&mut r, &gt, 0.6)).collect();
-        let sols = p3p(
-            [pts[0].1, pts[1].1, pts[2].1],
-            [pts[0].0, pts[1].0, pts[2].0],
-        );
+        let sols = p3p([pts[0].1, pts[1].1, pts[2].1], [pts[0].0, pts[1].0, pts[2].0]);
         for s in &sols {
             for (p, b) in &pts {
                 let pc = s * p;

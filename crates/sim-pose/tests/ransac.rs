@@ -6,14 +6,7 @@ use proptest::prelude::*;
 use sim_pose::{Camera, Degeneracy, Observation, PoseError, RansacOptions, estimate_pose};
 
 fn opts(threshold: f64, seed: u64) -> RansacOptions {
-    RansacOptions {
-        threshold,
-        confidence: 0.999,
-        max_iterations: 5000,
-        min_inliers: 12,
-        seed,
-        refine: true,
-    }
+    RansacOptions { threshold, confidence: 0.999, max_iterations: 5000, min_inliers: 12, seed, refine: true }
 }
 
 fn check(scene: &Scene, est: &sim_pose::PoseEstimate, rot_deg: f64, rel_t: f64) {
@@ -22,16 +15,8 @@ fn check(scene: &Scene, est: &sim_pose::PoseEstimate, rot_deg: f64, rel_t: f64) 
     assert!(re < rot_deg, "rotation error {re} deg");
     assert!(te < rel_t, "relative translation error {te}");
     let true_in = scene.is_inlier.iter().filter(|v| **v).count();
-    let hit = scene
-        .is_inlier
-        .iter()
-        .zip(&est.inliers)
-        .filter(|(a, b)| **a && **b)
-        .count();
-    assert!(
-        hit as f64 >= 0.95 * true_in as f64,
-        "found {hit} of {true_in} inliers"
-    );
+    let hit = scene.is_inlier.iter().zip(&est.inliers).filter(|(a, b)| **a && **b).count();
+    assert!(hit as f64 >= 0.95 * true_in as f64, "found {hit} of {true_in} inliers");
     assert!(!est.degenerate);
 }
 
@@ -65,8 +50,7 @@ fn cubemap_spherical_50pct_outliers() {
     for k in 0..10 {
         let cams = cubemap(Vector3::new(0.1, -0.05, 0.02));
         let scene = make_scene(&mut r, cams, &[0, 1, 2, 3, 4, 5], 40, 0.5, 0.0);
-        let est =
-            estimate_pose(&scene.cameras, &scene.observations, &opts(0.004, k)).expect("pose");
+        let est = estimate_pose(&scene.cameras, &scene.observations, &opts(0.004, k)).expect("pose");
         check(&scene, &est, 0.1, 1e-3);
     }
 }
@@ -77,8 +61,7 @@ fn cubemap_spherical_noisy() {
     for k in 0..5 {
         let cams = cubemap(Vector3::zeros());
         let scene = make_scene(&mut r, cams, &[0, 1, 2, 3, 4, 5], 50, 0.5, 0.001);
-        let est =
-            estimate_pose(&scene.cameras, &scene.observations, &opts(0.004, k)).expect("pose");
+        let est = estimate_pose(&scene.cameras, &scene.observations, &opts(0.004, k)).expect("pose");
         check(&scene, &est, 0.1, 1e-2);
     }
 }
@@ -114,47 +97,24 @@ fn deterministic_with_seed() {
 }
 
 fn obs_from(points: &[Point3<f64>], gt: &Isometry3<f64>) -> Vec<Observation> {
-    points
-        .iter()
-        .map(|p| Observation {
-            camera: 0,
-            bearing: Unit::new_normalize((gt * p).coords),
-            point: *p,
-        })
-        .collect()
+    points.iter().map(|p| Observation { camera: 0, bearing: Unit::new_normalize((gt * p).coords), point: *p }).collect()
 }
 
 #[test]
 fn too_few_correspondences() {
     let cams = vec![Camera::pinhole(Isometry3::identity(), 500.0, 500.0)];
-    let pts = [
-        Point3::new(0.0, 0.0, 5.0),
-        Point3::new(1.0, 0.0, 5.0),
-        Point3::new(0.0, 1.0, 5.0),
-    ];
+    let pts = [Point3::new(0.0, 0.0, 5.0), Point3::new(1.0, 0.0, 5.0), Point3::new(0.0, 1.0, 5.0)];
     let obs = obs_from(&pts, &Isometry3::identity());
     for n in 0..=3 {
-        let e = estimate_pose(
-            &cams,
-            &obs[..n],
-            &RansacOptions {
-                min_inliers: 0,
-                ..opts(2.0, 0)
-            },
-        );
-        assert!(
-            matches!(e, Err(PoseError::TooFewCorrespondences { got, need: 4 }) if got == n),
-            "{e:?}"
-        );
+        let e = estimate_pose(&cams, &obs[..n], &RansacOptions { min_inliers: 0, ..opts(2.0, 0) });
+        assert!(matches!(e, Err(PoseError::TooFewCorrespondences { got, need: 4 }) if got == n), "{e:?}");
     }
 }
 
 #[test]
 fn collinear_points_are_degenerate() {
     let cams = vec![Camera::pinhole(Isometry3::identity(), 500.0, 500.0)];
-    let pts: Vec<_> = (0..30)
-        .map(|i| Point3::new(-1.0 + 0.07 * i as f64, 0.2, 5.0 + 0.03 * i as f64))
-        .collect();
+    let pts: Vec<_> = (0..30).map(|i| Point3::new(-1.0 + 0.07 * i as f64, 0.2, 5.0 + 0.03 * i as f64)).collect();
     let obs = obs_from(&pts, &Isometry3::identity());
     let e = estimate_pose(&cams, &obs, &opts(2.0, 0));
     assert_eq!(e, Err(PoseError::Degenerate(Degeneracy::CollinearPoints)));
@@ -164,27 +124,12 @@ fn collinear_points_are_degenerate() {
 fn duplicate_points_are_degenerate() {
     let cams = vec![Camera::pinhole(Isometry3::identity(), 500.0, 500.0)];
     let same = vec![Point3::new(0.3, 0.1, 4.0); 20];
-    let e = estimate_pose(
-        &cams,
-        &obs_from(&same, &Isometry3::identity()),
-        &opts(2.0, 0),
-    );
+    let e = estimate_pose(&cams, &obs_from(&same, &Isometry3::identity()), &opts(2.0, 0));
     assert_eq!(e, Err(PoseError::Degenerate(Degeneracy::CoincidentPoints)));
     // Only two distinct points, repeated: collinear.
-    let two: Vec<_> = (0..20)
-        .map(|i| {
-            if i % 2 == 0 {
-                Point3::new(0.3, 0.1, 4.0)
-            } else {
-                Point3::new(-0.5, 0.2, 6.0)
-            }
-        })
-        .collect();
-    let e = estimate_pose(
-        &cams,
-        &obs_from(&two, &Isometry3::identity()),
-        &opts(2.0, 0),
-    );
+    let two: Vec<_> =
+        (0..20).map(|i| if i % 2 == 0 { Point3::new(0.3, 0.1, 4.0) } else { Point3::new(-0.5, 0.2, 6.0) }).collect();
+    let e = estimate_pose(&cams, &obs_from(&two, &Isometry3::identity()), &opts(2.0, 0));
     assert_eq!(e, Err(PoseError::Degenerate(Degeneracy::CollinearPoints)));
 }
 
@@ -196,29 +141,15 @@ fn collinear_inliers_among_outliers_are_degenerate() {
     let gt = Isometry3::identity();
     let mut obs: Vec<_> = (0..40)
         .map(|i| Point3::new(-1.0 + 0.05 * i as f64, 0.1, 5.0))
-        .map(|p| Observation {
-            camera: 0,
-            bearing: Unit::new_normalize((gt * p).coords),
-            point: p,
-        })
+        .map(|p| Observation { camera: 0, bearing: Unit::new_normalize((gt * p).coords), point: p })
         .collect();
     for _ in 0..10 {
         let (p, _) = point_in_view(&mut r, &gt, 0.5);
         let (_, b) = point_in_view(&mut r, &gt, 0.5);
-        obs.push(Observation {
-            camera: 0,
-            bearing: b,
-            point: p,
-        });
+        obs.push(Observation { camera: 0, bearing: b, point: p });
     }
     let e = estimate_pose(&cams, &obs, &opts(2.0, 0));
-    assert!(
-        matches!(
-            e,
-            Err(PoseError::Degenerate(_)) | Err(PoseError::TooFewInliers { .. })
-        ),
-        "{e:?}"
-    );
+    assert!(matches!(e, Err(PoseError::Degenerate(_)) | Err(PoseError::TooFewInliers { .. })), "{e:?}");
 }
 
 #[test]
@@ -230,21 +161,10 @@ fn pure_outliers_give_too_few_inliers() {
         .map(|_| {
             let (p, _) = point_in_view(&mut r, &gt, 0.5);
             let (_, b) = point_in_view(&mut r, &gt, 0.5);
-            Observation {
-                camera: 0,
-                bearing: b,
-                point: p,
-            }
+            Observation { camera: 0, bearing: b, point: p }
         })
         .collect();
-    let e = estimate_pose(
-        &cams,
-        &obs,
-        &RansacOptions {
-            min_inliers: 20,
-            ..opts(1.0, 0)
-        },
-    );
+    let e = estimate_pose(&cams, &obs, &RansacOptions { min_inliers: 20, ..opts(1.0, 0) });
     assert!(matches!(e, Err(PoseError::TooFewInliers { .. })), "{e:?}");
 }
 
@@ -255,38 +175,21 @@ fn invalid_inputs() {
     let obs: Vec<_> = (0..20)
         .map(|_| {
             let (p, b) = point_in_view(&mut r, &Isometry3::identity(), 0.5);
-            Observation {
-                camera: 0,
-                bearing: b,
-                point: p,
-            }
+            Observation { camera: 0, bearing: b, point: p }
         })
         .collect();
     let mut bad = obs.clone();
     bad[3].camera = 4;
-    assert!(matches!(
-        estimate_pose(&cams, &bad, &opts(2.0, 0)),
-        Err(PoseError::InvalidCamera { index: 3, .. })
-    ));
+    assert!(matches!(estimate_pose(&cams, &bad, &opts(2.0, 0)), Err(PoseError::InvalidCamera { index: 3, .. })));
     let mut behind = obs.clone();
     behind[5].bearing = Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
     assert!(matches!(
         estimate_pose(&cams, &behind, &opts(2.0, 0)),
         Err(PoseError::InvalidObservation { index: 5, .. })
     ));
+    assert!(matches!(estimate_pose(&cams, &obs, &opts(-1.0, 0)), Err(PoseError::InvalidOptions(_))));
     assert!(matches!(
-        estimate_pose(&cams, &obs, &opts(-1.0, 0)),
-        Err(PoseError::InvalidOptions(_))
-    ));
-    assert!(matches!(
-        estimate_pose(
-            &cams,
-            &obs,
-            &RansacOptions {
-                confidence: 1.0,
-                ..opts(1.0, 0)
-            }
-        ),
+        estimate_pose(&cams, &obs, &RansacOptions { confidence: 1.0, ..opts(1.0, 0) }),
         Err(PoseError::InvalidOptions(_))
     ));
 }

@@ -15,14 +15,7 @@ fn refinement_converges_noiseless_pinhole_rig() {
     let mut r = rng(1);
     let scene = make_scene(&mut r, three_camera_rig(), &[0, 1, 2], 30, 0.0, 0.0);
     let init = perturbed(&scene.gt, 1.0);
-    let res = refine_pose(
-        &scene.cameras,
-        &scene.observations,
-        None,
-        &init,
-        &RefineOptions::default(),
-    )
-    .expect("refine");
+    let res = refine_pose(&scene.cameras, &scene.observations, None, &init, &RefineOptions::default()).expect("refine");
     assert!(res.converged);
     assert!(rot_err_deg(&res.rig_from_world, &scene.gt) < 1e-9);
     assert!(trans_err(&res.rig_from_world, &scene.gt) < 1e-9);
@@ -32,23 +25,9 @@ fn refinement_converges_noiseless_pinhole_rig() {
 #[test]
 fn refinement_converges_noiseless_spherical() {
     let mut r = rng(2);
-    let scene = make_scene(
-        &mut r,
-        cubemap(nalgebra::Vector3::new(0.0, 0.1, 0.0)),
-        &[0, 1, 2, 3, 4, 5],
-        10,
-        0.0,
-        0.0,
-    );
+    let scene = make_scene(&mut r, cubemap(nalgebra::Vector3::new(0.0, 0.1, 0.0)), &[0, 1, 2, 3, 4, 5], 10, 0.0, 0.0);
     let init = perturbed(&scene.gt, 1.0);
-    let res = refine_pose(
-        &scene.cameras,
-        &scene.observations,
-        None,
-        &init,
-        &RefineOptions::default(),
-    )
-    .expect("refine");
+    let res = refine_pose(&scene.cameras, &scene.observations, None, &init, &RefineOptions::default()).expect("refine");
     assert!(rot_err_deg(&res.rig_from_world, &scene.gt) < 1e-9);
     assert!(trans_err(&res.rig_from_world, &scene.gt) < 1e-9);
 }
@@ -60,29 +39,16 @@ fn refinement_reduces_error_with_noise() {
         let cams = vec![Camera::pinhole(Isometry3::identity(), 500.0, 500.0)];
         let scene = make_scene(&mut r, cams, &[0], 200, 0.0, 1.0);
         let init = perturbed(&scene.gt, 0.3);
-        let res = refine_pose(
-            &scene.cameras,
-            &scene.observations,
-            None,
-            &init,
-            &RefineOptions::default(),
-        )
-        .expect("refine");
+        let res =
+            refine_pose(&scene.cameras, &scene.observations, None, &init, &RefineOptions::default()).expect("refine");
         assert!(res.final_cost < res.initial_cost);
         assert!(rot_err_deg(&res.rig_from_world, &scene.gt) < rot_err_deg(&init, &scene.gt));
         assert!(trans_err(&res.rig_from_world, &scene.gt) < trans_err(&init, &scene.gt));
         assert!(rot_err_deg(&res.rig_from_world, &scene.gt) < 0.1);
         // RMS of 2D pixel error with unit-variance noise per axis is ≈ √2.
-        assert!(
-            (res.rms_error - 2f64.sqrt()).abs() < 0.35,
-            "rms {}",
-            res.rms_error
-        );
+        assert!((res.rms_error - 2f64.sqrt()).abs() < 0.35, "rms {}", res.rms_error);
         let cov = res.covariance.expect("covariance");
-        assert!(
-            cov.cholesky().is_some(),
-            "covariance must be positive definite"
-        );
+        assert!(cov.cholesky().is_some(), "covariance must be positive definite");
     }
 }
 
@@ -96,14 +62,8 @@ fn covariance_matches_empirical_spread() {
     let trials = 40;
     for _ in 0..trials {
         let scene = make_scene(&mut r, cams.clone(), &[0], 100, 0.0, 1.0);
-        let res = refine_pose(
-            &scene.cameras,
-            &scene.observations,
-            None,
-            &scene.gt,
-            &RefineOptions::default(),
-        )
-        .expect("refine");
+        let res = refine_pose(&scene.cameras, &scene.observations, None, &scene.gt, &RefineOptions::default())
+            .expect("refine");
         let d = res.rig_from_world.rotation * scene.gt.rotation.inverse();
         sq += d.scaled_axis().norm_squared();
         let c = res.covariance.expect("cov");
@@ -125,17 +85,7 @@ fn robust_losses_resist_outliers() {
     }
     let init = perturbed(&scene.gt, 0.2);
     let run = |loss| {
-        refine_pose(
-            &scene.cameras,
-            &obs,
-            None,
-            &init,
-            &RefineOptions {
-                loss,
-                ..Default::default()
-            },
-        )
-        .expect("refine")
+        refine_pose(&scene.cameras, &obs, None, &init, &RefineOptions { loss, ..Default::default() }).expect("refine")
     };
     let plain = run(RobustLoss::Trivial);
     let huber = run(RobustLoss::Huber(2.0));
@@ -143,11 +93,7 @@ fn robust_losses_resist_outliers() {
     let e = |p: &Isometry3<f64>| rot_err_deg(p, &scene.gt) + trans_err(p, &scene.gt) * 10.0;
     assert!(e(&huber.rig_from_world) < e(&plain.rig_from_world));
     assert!(e(&cauchy.rig_from_world) < e(&huber.rig_from_world) * 1.5);
-    assert!(
-        e(&cauchy.rig_from_world) < 0.05,
-        "cauchy error {}",
-        e(&cauchy.rig_from_world)
-    );
+    assert!(e(&cauchy.rig_from_world) < 0.05, "cauchy error {}", e(&cauchy.rig_from_world));
 }
 
 #[test]
@@ -158,24 +104,9 @@ fn refinement_with_mask_and_too_few() {
     let mut mask = vec![false; 20];
     mask[0] = true;
     mask[1] = true;
-    let e = refine_pose(
-        &scene.cameras,
-        &scene.observations,
-        Some(&mask),
-        &scene.gt,
-        &RefineOptions::default(),
-    );
-    assert!(matches!(
-        e,
-        Err(sim_pose::PoseError::TooFewCorrespondences { got: 2, need: 3 })
-    ));
-    let e = refine_pose(
-        &scene.cameras,
-        &scene.observations,
-        Some(&mask[..3]),
-        &scene.gt,
-        &RefineOptions::default(),
-    );
+    let e = refine_pose(&scene.cameras, &scene.observations, Some(&mask), &scene.gt, &RefineOptions::default());
+    assert!(matches!(e, Err(sim_pose::PoseError::TooFewCorrespondences { got: 2, need: 3 })));
+    let e = refine_pose(&scene.cameras, &scene.observations, Some(&mask[..3]), &scene.gt, &RefineOptions::default());
     assert!(matches!(e, Err(sim_pose::PoseError::InvalidOptions(_))));
 }
 

@@ -87,7 +87,13 @@ impl Message for PoseBatch {
         encoding::message::encode_repeated(POSES, &self.poses, buf);
     }
 
-    fn merge_field(&mut self, tag: u32, wire_type: WireType, buf: &mut impl Buf, ctx: DecodeContext) -> Result<(), DecodeError> {
+    fn merge_field(
+        &mut self,
+        tag: u32,
+        wire_type: WireType,
+        buf: &mut impl Buf,
+        ctx: DecodeContext,
+    ) -> Result<(), DecodeError> {
         if tag == POSES {
             encoding::message::merge_repeated(wire_type, &mut self.poses, buf, ctx).map_err(|mut e| {
                 e.push("PoseBatch", "poses");
@@ -99,7 +105,11 @@ impl Message for PoseBatch {
     }
 
     fn encoded_len(&self) -> usize {
-        let pre: usize = self.encoded.iter().map(|e| encoding::key_len(POSES) + encoding::encoded_len_varint(e.0.len() as u64) + e.0.len()).sum();
+        let pre: usize = self
+            .encoded
+            .iter()
+            .map(|e| encoding::key_len(POSES) + encoding::encoded_len_varint(e.0.len() as u64) + e.0.len())
+            .sum();
         pre + encoding::message::encoded_len_repeated(POSES, &self.poses)
     }
 
@@ -121,12 +131,18 @@ mod tests {
             translation: Some(pb::Vector3 { x, y: -1.0, z: 0.5 }),
             rotation: Some(pb::Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }),
         };
-        ParticipantPose { participant_id: id.into(), pose: Some(pb::PoseSample { head: Some(t), ..Default::default() }) }
+        ParticipantPose {
+            participant_id: id.into(),
+            pose: Some(pb::PoseSample { head: Some(t), ..Default::default() }),
+        }
     }
 
     #[test]
     fn pre_encoded_poses_decode_as_ordinary_ones() {
-        let batch = PoseBatch { poses: vec![pose("c", 3.0)], encoded: vec![EncodedPose::new(&pose("a", 1.0)), EncodedPose::new(&pose("b", 2.0))] };
+        let batch = PoseBatch {
+            poses: vec![pose("c", 3.0)],
+            encoded: vec![EncodedPose::new(&pose("a", 1.0)), EncodedPose::new(&pose("b", 2.0))],
+        };
         let bytes = batch.encode_to_vec();
         assert_eq!(bytes.len(), batch.encoded_len());
         let back = PoseBatch::decode(bytes.as_slice()).expect("decodes");
@@ -148,7 +164,8 @@ mod tests {
     fn byte_for_byte_the_generated_message() {
         let poses = vec![pose("a", 1.0), pose("b", -2.5), pose("c", 3.25)];
         let generated = Generated { poses: poses.clone() }.encode_to_vec();
-        let split = PoseBatch { poses: poses[2..].to_vec(), encoded: poses[..2].iter().map(EncodedPose::new).collect() };
+        let split =
+            PoseBatch { poses: poses[2..].to_vec(), encoded: poses[..2].iter().map(EncodedPose::new).collect() };
         assert_eq!(split.encode_to_vec(), generated);
         assert_eq!(PoseBatch::decode(generated.as_slice()).expect("decodes").poses, poses);
         assert_eq!(Generated::decode(split.encode_to_vec().as_slice()).expect("decodes").poses, poses);
@@ -158,7 +175,10 @@ mod tests {
     fn inside_a_join_response() {
         let msg = pb::JoinResponse {
             seq: 7,
-            message: Some(pb::join_response::Message::Poses(PoseBatch { poses: vec![], encoded: vec![EncodedPose::new(&pose("a", 1.0))] })),
+            message: Some(pb::join_response::Message::Poses(PoseBatch {
+                poses: vec![],
+                encoded: vec![EncodedPose::new(&pose("a", 1.0))],
+            })),
         };
         let back = pb::JoinResponse::decode(msg.encode_to_vec().as_slice()).expect("decodes");
         match back.message {

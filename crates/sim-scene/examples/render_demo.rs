@@ -21,7 +21,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&out)?;
     let t0 = Instant::now();
     let bridge = bridge_abutment_with(&BridgeConfig { subdivisions: subdiv, ..Default::default() })?;
-    println!("build: {} triangles in {:.3} s, textures {:?}", bridge.scene.mesh().len(), t0.elapsed().as_secs_f64(), bridge.texture_sources);
+    println!(
+        "build: {} triangles in {:.3} s, textures {:?}",
+        bridge.scene.mesh().len(),
+        t0.elapsed().as_secs_f64(),
+        bridge.texture_sources
+    );
     let cam = PinholeCamera::new(500.0, 500.0, 319.5, 239.5, 640, 480);
     let views = [
         ("overview", look_at(&Point3::new(14.0, -9.0, 2.5), &Point3::new(6.0, 0.0, 2.0), &nalgebra::Vector3::z())),
@@ -49,9 +54,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let t = Instant::now();
     let hits = bridge.scene.bvh().intersect_batch(&rays, 1000.0);
-    println!("raw intersect_batch 640x480 (1 thread): {:.3} s, {} hits", t.elapsed().as_secs_f64(), hits.iter().flatten().count());
+    println!(
+        "raw intersect_batch 640x480 (1 thread): {:.3} s, {} hits",
+        t.elapsed().as_secs_f64(),
+        hits.iter().flatten().count()
+    );
     let pano = Equirectangular::new(2048, 1024);
-    let pose = look_at(&Point3::new(5.0, -3.0, 1.6), &Point3::new(10.0, 0.0, 1.6), &nalgebra::Vector3::z()).ok_or("bad view")?;
+    let pose = look_at(&Point3::new(5.0, -3.0, 1.6), &Point3::new(10.0, 0.0, 1.6), &nalgebra::Vector3::z())
+        .ok_or("bad view")?;
     let t = Instant::now();
     let f = render_equirect(&bridge.scene, &pano, &pose, &RenderOptions::default());
     println!("panorama 2048x1024: {:.3} s", t.elapsed().as_secs_f64());

@@ -18,7 +18,14 @@ use crate::scene::Scene;
 /// Default depth PNG scale: 1000 units per metre (1 mm steps, up to 65.5 m).
 pub const DEFAULT_DEPTH_SCALE: f64 = 1000.0;
 
-fn write_png(path: &Path, w: u32, h: u32, color: png::ColorType, depth: png::BitDepth, data: &[u8]) -> Result<(), SceneError> {
+fn write_png(
+    path: &Path,
+    w: u32,
+    h: u32,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    data: &[u8],
+) -> Result<(), SceneError> {
     let file = File::create(path).map_err(|e| SceneError::io(path, e))?;
     let mut enc = png::Encoder::new(BufWriter::new(file), w, h);
     enc.set_color(color);
@@ -105,7 +112,12 @@ pub fn frame_name(i: usize) -> String {
 
 /// [`write_posed_dataset_with`] with default render options (exact, lit) and
 /// [`DEFAULT_DEPTH_SCALE`].
-pub fn write_posed_dataset(dir: impl AsRef<Path>, scene: &Scene, camera: &PinholeCamera, poses: &[Isometry3<f64>]) -> Result<Vec<PathBuf>, SceneError> {
+pub fn write_posed_dataset(
+    dir: impl AsRef<Path>,
+    scene: &Scene,
+    camera: &PinholeCamera,
+    poses: &[Isometry3<f64>],
+) -> Result<Vec<PathBuf>, SceneError> {
     write_posed_dataset_with(dir, scene, camera, poses, &RenderOptions::default(), DEFAULT_DEPTH_SCALE)
 }
 
@@ -166,7 +178,10 @@ mod tests {
         assert!(txt.contains("\ndist 0.2312 -0.7849 -0.0033 -0.0001 0.9172\n"));
         assert!(txt.ends_with("depth_scale 5000\n"));
         let pose = Isometry3::from_parts(Translation3::new(1.0, -2.0, 0.5), UnitQuaternion::identity());
-        assert_eq!(groundtruth_line("000003", &pose), "000003 1.000000000 -2.000000000 0.500000000 0.000000000 0.000000000 0.000000000 1.000000000");
+        assert_eq!(
+            groundtruth_line("000003", &pose),
+            "000003 1.000000000 -2.000000000 0.500000000 0.000000000 0.000000000 0.000000000 1.000000000"
+        );
         let f = Frame { rgb: vec![0; 3], depth_m: vec![70.0], surface_id: vec![0], width: 1, height: 1 };
         assert_eq!(depth_to_u16(&f, 1000.0), vec![65535]);
         assert!(write_rgb_png("/nonexistent-dir/x.png", &f).is_err());

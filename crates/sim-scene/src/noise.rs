@@ -88,7 +88,12 @@ pub fn drift_poses(poses: &[Isometry3<f64>], trans_sigma_m: f64, rot_sigma_rad: 
 
 /// Perturbs each pose independently (no accumulation) by [`random_perturbation`]:
 /// `E_k * pose_k`. Deterministic for a given seed.
-pub fn jitter_poses(poses: &[Isometry3<f64>], trans_sigma_m: f64, rot_sigma_rad: f64, seed: u64) -> Vec<Isometry3<f64>> {
+pub fn jitter_poses(
+    poses: &[Isometry3<f64>],
+    trans_sigma_m: f64,
+    rot_sigma_rad: f64,
+    seed: u64,
+) -> Vec<Isometry3<f64>> {
     let mut rng = StdRng::seed_from_u64(seed);
     poses.iter().map(|p| random_perturbation(&mut rng, trans_sigma_m, rot_sigma_rad) * p).collect()
 }

@@ -56,10 +56,12 @@ pub fn polygon_area(poly: &[Point2<f64>]) -> f64 {
     if n < 3 {
         return 0.0;
     }
-    let twice: f64 = (0..n).map(|i| {
-        let (a, b) = (poly[i], poly[(i + 1) % n]);
-        a.x * b.y - b.x * a.y
-    }).sum();
+    let twice: f64 = (0..n)
+        .map(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % n]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum();
     0.5 * twice.abs()
 }
 
@@ -94,7 +96,14 @@ mod tests {
 
     #[test]
     fn shoelace_and_point_in_polygon() {
-        let l = [Point2::new(0.0, 0.0), Point2::new(2.0, 0.0), Point2::new(2.0, 1.0), Point2::new(1.0, 1.0), Point2::new(1.0, 3.0), Point2::new(0.0, 3.0)];
+        let l = [
+            Point2::new(0.0, 0.0),
+            Point2::new(2.0, 0.0),
+            Point2::new(2.0, 1.0),
+            Point2::new(1.0, 1.0),
+            Point2::new(1.0, 3.0),
+            Point2::new(0.0, 3.0),
+        ];
         assert_relative_eq!(polygon_area(&l), 4.0, epsilon = 1e-15);
         let rev: Vec<_> = l.iter().rev().copied().collect();
         assert_relative_eq!(polygon_area(&rev), 4.0, epsilon = 1e-15);
@@ -107,7 +116,8 @@ mod tests {
 
     #[test]
     fn frame_round_trip_and_validation() {
-        let f = PlaneFrame::new(Point3::new(1.0, 2.0, 3.0), Vector3::new(0.0, 2.0, 0.0), Vector3::new(0.0, 1.0, -1.0)).expect("frame");
+        let f = PlaneFrame::new(Point3::new(1.0, 2.0, 3.0), Vector3::new(0.0, 2.0, 0.0), Vector3::new(0.0, 1.0, -1.0))
+            .expect("frame");
         assert_relative_eq!(f.axis_u.dot(&f.axis_v), 0.0, epsilon = 1e-15);
         let p = f.to_world(&Point2::new(0.3, -0.7)) + f.normal().into_inner() * 0.25;
         let (q, h) = f.to_local(&p);

@@ -90,18 +90,20 @@ const BLOCK_ROWS: u32 = 8;
 
 /// Generic renderer: `bearing(px)` gives the camera-frame unit bearing of a pixel
 /// centre and the factor turning ray length into stored depth.
-fn render_with<F>(scene: &Scene, width: u32, height: u32, pose: &Isometry3<f64>, opts: &RenderOptions, bearing: F) -> Frame
+fn render_with<F>(
+    scene: &Scene,
+    width: u32,
+    height: u32,
+    pose: &Isometry3<f64>,
+    opts: &RenderOptions,
+    bearing: F,
+) -> Frame
 where
     F: Fn(&Point2<f64>) -> Option<(Unit<Vector3<f64>>, f64)> + Sync,
 {
     let n = width as usize * height as usize;
-    let mut frame = Frame {
-        rgb: vec![0; n * 3],
-        depth_m: vec![0.0; n],
-        surface_id: vec![NO_SURFACE; n],
-        width,
-        height,
-    };
+    let mut frame =
+        Frame { rgb: vec![0; n * 3], depth_m: vec![0.0; n], surface_id: vec![NO_SURFACE; n], width, height };
     if n == 0 {
         return frame;
     }
@@ -169,7 +171,12 @@ where
 
 /// Renders a pinhole image (distortion applied through [`PinholeCamera::unproject`])
 /// from `world_from_camera`. Depth is z-depth in metres.
-pub fn render_pinhole(scene: &Scene, camera: &PinholeCamera, world_from_camera: &Isometry3<f64>, opts: &RenderOptions) -> Frame {
+pub fn render_pinhole(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    world_from_camera: &Isometry3<f64>,
+    opts: &RenderOptions,
+) -> Frame {
     render_with(scene, camera.width, camera.height, world_from_camera, opts, |px| {
         let d = camera.unproject(px);
         (d.z > 0.0 && d.iter().all(|c| c.is_finite())).then_some((d, d.z))
@@ -178,19 +185,31 @@ pub fn render_pinhole(scene: &Scene, camera: &PinholeCamera, world_from_camera: 
 
 /// Renders an equirectangular panorama centred at `world_from_camera`
 /// (panorama frame = OpenCV camera frame). Depth is range in metres.
-pub fn render_equirect(scene: &Scene, pano: &Equirectangular, world_from_camera: &Isometry3<f64>, opts: &RenderOptions) -> Frame {
+pub fn render_equirect(
+    scene: &Scene,
+    pano: &Equirectangular,
+    world_from_camera: &Isometry3<f64>,
+    opts: &RenderOptions,
+) -> Frame {
     render_with(scene, pano.width, pano.height, world_from_camera, opts, |px| Some((pano.pixel_to_bearing(px), 1.0)))
 }
 
 /// World-space ray through pixel `px` of a pinhole camera at `world_from_camera`
 /// (unit direction, so `t` is in metres) — the ray the renderer casts.
 pub fn pixel_ray(camera: &PinholeCamera, world_from_camera: &Isometry3<f64>, px: &Point2<f64>) -> Ray {
-    Ray::new(Point3::from(world_from_camera.translation.vector), world_from_camera.rotation * camera.unproject(px).into_inner())
+    Ray::new(
+        Point3::from(world_from_camera.translation.vector),
+        world_from_camera.rotation * camera.unproject(px).into_inner(),
+    )
 }
 
 /// Projects a world point into a pinhole camera at `world_from_camera`
 /// (`None` behind the camera); the pixel may lie outside the image.
-pub fn project_world(camera: &PinholeCamera, world_from_camera: &Isometry3<f64>, p: &Point3<f64>) -> Option<Point2<f64>> {
+pub fn project_world(
+    camera: &PinholeCamera,
+    world_from_camera: &Isometry3<f64>,
+    p: &Point3<f64>,
+) -> Option<Point2<f64>> {
     camera.project(&world_from_camera.inverse_transform_point(p))
 }
 

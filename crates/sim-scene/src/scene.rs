@@ -129,7 +129,13 @@ impl SceneBuilder {
         Ok(id)
     }
 
-    fn push_triangles(&mut self, id: u32, vs: &[Point3<f64>], uvs: &[Point2<f64>], tris: &[[u32; 3]]) -> Result<(), SceneError> {
+    fn push_triangles(
+        &mut self,
+        id: u32,
+        vs: &[Point3<f64>],
+        uvs: &[Point2<f64>],
+        tris: &[[u32; 3]],
+    ) -> Result<(), SceneError> {
         let base = u32::try_from(self.mesh.vertices.len()).map_err(|_| SceneError::invalid("too many vertices"))?;
         self.mesh.vertices.extend_from_slice(vs);
         for t in tris {
@@ -231,7 +237,15 @@ impl SceneBuilder {
             }
         }
         let bvh = Bvh::build(&self.mesh);
-        Scene { textures: self.textures, surfaces: self.surfaces, tri_surface: self.tri_surface, tri_uv: self.tri_uv, tri_shade, decals_of, bvh }
+        Scene {
+            textures: self.textures,
+            surfaces: self.surfaces,
+            tri_surface: self.tri_surface,
+            tri_uv: self.tri_uv,
+            tri_shade,
+            decals_of,
+            bvh,
+        }
     }
 }
 
@@ -291,7 +305,8 @@ impl Scene {
         let (mut surface_id, mut rgb) = (NO_SURFACE, [0.0f32; 3]);
         if let (Some(&sid), Some(uv)) = (self.tri_surface.get(tri), self.tri_uv.get(tri)) {
             surface_id = sid;
-            let decal = self.decals_of.get(sid as usize).and_then(|ds| ds.iter().find_map(|&d| self.decal_uv(d, &point)));
+            let decal =
+                self.decals_of.get(sid as usize).and_then(|ds| ds.iter().find_map(|&d| self.decal_uv(d, &point)));
             rgb = match decal {
                 Some((did, u, v)) => {
                     surface_id = did;
@@ -324,7 +339,8 @@ impl Scene {
         let (q, h) = d.frame.to_local(p);
         let (lo, hi) = d.bounds;
         let scale = 1e-6 * (1.0 + (p - d.frame.origin).norm());
-        if h.abs() > scale || q.x < lo.x || q.y < lo.y || q.x > hi.x || q.y > hi.y || !point_in_polygon(&d.polygon, &q) {
+        if h.abs() > scale || q.x < lo.x || q.y < lo.y || q.x > hi.x || q.y > hi.y || !point_in_polygon(&d.polygon, &q)
+        {
             return None;
         }
         Some((id, (q.x - d.uv_origin.x) / d.uv_size[0], (q.y - d.uv_origin.y) / d.uv_size[1]))
@@ -347,7 +363,10 @@ mod tests {
         assert!(b.add_quad("q", 5, &quad()).is_err());
         assert!(b.add_quad("q", t, &Quad { tile_m: 0.0, ..quad() }).is_err());
         assert!(b.add_quad("q", t, &Quad { edge_v: Vector3::x(), ..quad() }).is_err());
-        let bad = BoxSpec { half_extents: Vector3::new(1.0, -1.0, 1.0), ..BoxSpec::from_min_max(Point3::origin(), Point3::new(1.0, 1.0, 1.0), 1.0, 1) };
+        let bad = BoxSpec {
+            half_extents: Vector3::new(1.0, -1.0, 1.0),
+            ..BoxSpec::from_min_max(Point3::origin(), Point3::new(1.0, 1.0, 1.0), 1.0, 1)
+        };
         assert!(b.add_box("b", t, &bad).is_err());
         assert!(b.add_mesh("m", t, &[Point3::origin()], &[], &[]).is_err());
         assert!(b.add_mesh("m", t, &[Point3::origin()], &[Point2::origin()], &[[0, 0, 1]]).is_err());
@@ -370,7 +389,8 @@ mod tests {
         let t = b.add_texture(Texture::solid([100, 100, 100]));
         let r = UnitQuaternion::from_euler_angles(0.2, 0.4, -0.3);
         let c = Point3::new(1.0, 2.0, 3.0);
-        let spec = BoxSpec { center: c, half_extents: Vector3::new(1.0, 2.0, 0.5), rotation: r, tile_m: 1.0, subdivisions: 3 };
+        let spec =
+            BoxSpec { center: c, half_extents: Vector3::new(1.0, 2.0, 0.5), rotation: r, tile_m: 1.0, subdivisions: 3 };
         let id = b.add_box("box", t, &spec).expect("box");
         let red = b.add_texture(Texture::solid([255, 0, 0]));
         // Decal on the rotated +z face.

@@ -80,7 +80,13 @@ pub(crate) fn quad_grid(q: &Quad) -> Result<QuadGrid, SceneError> {
     Ok((vs, uvs, tris))
 }
 
-pub(crate) fn box_faces(c: Point3<f64>, h: Vector3<f64>, r: UnitQuaternion<f64>, tile_m: f64, subdivisions: u32) -> [Quad; 6] {
+pub(crate) fn box_faces(
+    c: Point3<f64>,
+    h: Vector3<f64>,
+    r: UnitQuaternion<f64>,
+    tile_m: f64,
+    subdivisions: u32,
+) -> [Quad; 6] {
     let ax = [r * Vector3::x() * h.x, r * Vector3::y() * h.y, r * Vector3::z() * h.z];
     let face = |n: usize, sign: f64| {
         // Face normal sign * ax[n]; edges along the other two axes, ordered so edge_u x edge_v points outwards.

@@ -29,12 +29,15 @@ fn noise_is_deterministic_given_a_seed() {
     assert_ne!(a.depth_m, c.depth_m);
     assert_eq!(a.surface_id, exact.surface_id, "ids stay exact");
     // Depth noise has the requested sigma and zero mean; no-hit pixels stay 0.
-    let diffs: Vec<f64> = a.depth_m.iter().zip(&exact.depth_m).filter(|(_, e)| **e > 0.0).map(|(n, e)| f64::from(n - e)).collect();
+    let diffs: Vec<f64> =
+        a.depth_m.iter().zip(&exact.depth_m).filter(|(_, e)| **e > 0.0).map(|(n, e)| f64::from(n - e)).collect();
     let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
     let sd = (diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / diffs.len() as f64).sqrt();
     assert!(mean.abs() < 1e-3 && (sd - 0.015).abs() < 1e-3, "mean {mean} sd {sd}");
     assert!(a.depth_m.iter().zip(&exact.depth_m).all(|(n, e)| (*e == 0.0) == (*n == 0.0)));
-    let rgb_sd = (a.rgb.iter().zip(&exact.rgb).map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2)).sum::<f64>() / a.rgb.len() as f64).sqrt();
+    let rgb_sd = (a.rgb.iter().zip(&exact.rgb).map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2)).sum::<f64>()
+        / a.rgb.len() as f64)
+        .sqrt();
     assert!((rgb_sd - 4.0).abs() < 0.3, "rgb sd {rgb_sd}");
 }
 
@@ -68,10 +71,16 @@ fn posed_dataset_layout_round_trips() {
     let written = write_posed_dataset(&dir, &w.scene, &cam, &poses).expect("write");
     assert_eq!(written.len(), 2);
     let camera_txt = std::fs::read_to_string(dir.join("camera.txt")).expect("camera.txt");
-    let value = |k: &str| camera_txt.lines().find_map(|l| l.strip_prefix(&format!("{k} "))).map(|v| v.trim().parse::<f64>().expect("number"));
+    let value = |k: &str| {
+        camera_txt
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("{k} ")))
+            .map(|v| v.trim().parse::<f64>().expect("number"))
+    };
     assert_eq!((value("fx"), value("cy"), value("depth_scale")), (Some(300.0), Some(119.5), Some(1000.0)));
     let gt = std::fs::read_to_string(dir.join("groundtruth.txt")).expect("groundtruth");
-    let rows: Vec<Vec<&str>> = gt.lines().filter(|l| !l.starts_with('#')).map(|l| l.split_whitespace().collect()).collect();
+    let rows: Vec<Vec<&str>> =
+        gt.lines().filter(|l| !l.starts_with('#')).map(|l| l.split_whitespace().collect()).collect();
     assert_eq!(rows.len(), 2);
     for (row, p) in rows.iter().zip(&poses) {
         let v: Vec<f64> = row[1..].iter().map(|s| s.parse().expect("f64")).collect();

@@ -35,7 +35,8 @@ fn room() -> (sim_scene::Scene, Vec<u32>) {
 fn panorama_covers_all_directions() {
     let (scene, ids) = room();
     let pano = Equirectangular::new(256, 128);
-    let pose = Isometry3::from_parts(Translation3::new(0.5, -0.3, 1.6), UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9));
+    let pose =
+        Isometry3::from_parts(Translation3::new(0.5, -0.3, 1.6), UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9));
     let f = render_equirect(&scene, &pano, &pose, &RenderOptions::default());
     assert_eq!(f.rgb.len(), 256 * 128 * 3);
     assert!(f.surface_id.iter().all(|&s| s != NO_SURFACE), "every direction hits the closed room");
@@ -47,19 +48,28 @@ fn panorama_covers_all_directions() {
     for (i, &d) in f.depth_m.iter().enumerate().step_by(37) {
         let px = Point2::new((i % 256) as f64, (i / 256) as f64);
         let dir = pose.rotation * pano.pixel_to_bearing(&px).into_inner();
-        let t = [(-4.0 - c.x) / dir.x, (4.0 - c.x) / dir.x, (-3.0 - c.y) / dir.y, (3.0 - c.y) / dir.y, (0.0 - c.z) / dir.z, (4.0 - c.z) / dir.z]
-            .into_iter()
-            .filter(|t| *t > 0.0)
-            .fold(f64::INFINITY, f64::min);
+        let t = [
+            (-4.0 - c.x) / dir.x,
+            (4.0 - c.x) / dir.x,
+            (-3.0 - c.y) / dir.y,
+            (3.0 - c.y) / dir.y,
+            (0.0 - c.z) / dir.z,
+            (4.0 - c.z) / dir.z,
+        ]
+        .into_iter()
+        .filter(|t| *t > 0.0)
+        .fold(f64::INFINITY, f64::min);
         assert_relative_eq!(f64::from(d), t, epsilon = 1e-5, max_relative = 1e-6);
     }
 }
 
 #[test]
 fn bridge_panorama_sees_sky_ground_and_fiducials() {
-    let b = bridge_abutment_with(&sim_scene::library::BridgeConfig { use_photos: false, ..Default::default() }).expect("scene");
+    let b = bridge_abutment_with(&sim_scene::library::BridgeConfig { use_photos: false, ..Default::default() })
+        .expect("scene");
     let pano = Equirectangular::new(1024, 512);
-    let pose = sim_scene::look_at(&Point3::new(5.0, -3.0, 1.6), &Point3::new(10.0, 0.0, 1.6), &Vector3::z()).expect("pose");
+    let pose =
+        sim_scene::look_at(&Point3::new(5.0, -3.0, 1.6), &Point3::new(10.0, 0.0, 1.6), &Vector3::z()).expect("pose");
     let f = render_equirect(&b.scene, &pano, &pose, &RenderOptions::default());
     assert!(f.count_surface(NO_SURFACE) > 0, "open sky");
     for id in [b.ground_id, b.abutment_id, b.pier_id, b.deck_id, b.spalling.surface_id] {

@@ -101,7 +101,12 @@ fn fiducial_corners_project_onto_rendered_corners() {
         for fid in &w.fiducials {
             for corner in &fid.corners_world {
                 let px = project_world(&camera, &pose, corner).expect("in front");
-                assert!(px.x > 0.0 && px.y > 0.0 && px.x < f64::from(camera.width) - 1.0 && px.y < f64::from(camera.height) - 1.0);
+                assert!(
+                    px.x > 0.0
+                        && px.y > 0.0
+                        && px.x < f64::from(camera.width) - 1.0
+                        && px.y < f64::from(camera.height) - 1.0
+                );
                 // The ray through the projected (sub-pixel) location lands on the corner.
                 let hit = w.scene.trace(&pixel_ray(&camera, &pose, &px), 1e3, false).expect("hit");
                 assert!((hit.point - corner).norm() < 1e-6, "corner {corner} vs {}", hit.point);
@@ -109,7 +114,10 @@ fn fiducial_corners_project_onto_rendered_corners() {
                 // The rendered pixel containing it shows a point within one pixel footprint.
                 let (x, y) = (px.x.round() as u32, px.y.round() as u32);
                 assert_eq!(f.surface_at(x, y), Some(fid.surface_id));
-                let p = w.scene.trace(&pixel_ray(&camera, &pose, &Point2::new(f64::from(x), f64::from(y))), 1e3, false).expect("hit");
+                let p = w
+                    .scene
+                    .trace(&pixel_ray(&camera, &pose, &Point2::new(f64::from(x), f64::from(y))), 1e3, false)
+                    .expect("hit");
                 let footprint = f64::from(f.depth_at(x, y).expect("depth")) / camera.fx;
                 assert!((p.point - corner).norm() < footprint, "pixel point {} off corner {corner}", p.point);
                 // Black inside the corner, white quiet zone outside it.

@@ -38,7 +38,14 @@ pub fn extract_regions(mask: &Mask, tol: f64) -> Result<Vec<Region>, SegmentErro
     let m = cvutil::mask_to_mat(mask)?;
     let mut contours = Vector::<Vector<Point>>::new();
     let mut hier = Vector::<opencv::core::Vec4i>::new();
-    imgproc::find_contours_with_hierarchy(&m, &mut contours, &mut hier, imgproc::RETR_CCOMP, imgproc::CHAIN_APPROX_NONE, Point::new(0, 0))?;
+    imgproc::find_contours_with_hierarchy(
+        &m,
+        &mut contours,
+        &mut hier,
+        imgproc::RETR_CCOMP,
+        imgproc::CHAIN_APPROX_NONE,
+        Point::new(0, 0),
+    )?;
     // Pixel area per outer contour: label the mask's 8-connected components
     // (findContours traces 8-connected objects) and attribute each component to the
     // outer contour whose first point lies in it.
@@ -67,7 +74,11 @@ pub fn extract_regions(mask: &Mask, tol: f64) -> Result<Vec<Region>, SegmentErro
             holes.push(simplify(&contours.get(child as usize)?, tol)?);
             child = hier.get(child as usize)?[0];
         }
-        regions.push(Region { exterior: simplify(&c, tol)?, holes, pixel_area: comp_area.get(&l).copied().unwrap_or(0) });
+        regions.push(Region {
+            exterior: simplify(&c, tol)?,
+            holes,
+            pixel_area: comp_area.get(&l).copied().unwrap_or(0),
+        });
     }
     regions.sort_by(|a, b| b.pixel_area.cmp(&a.pixel_area));
     Ok(regions)
@@ -79,9 +90,11 @@ pub fn polygon_area(poly: &[(f64, f64)]) -> f64 {
     if n < 3 {
         return 0.0;
     }
-    let s: f64 = (0..n).map(|i| {
-        let (a, b) = (poly[i], poly[(i + 1) % n]);
-        a.0 * b.1 - b.0 * a.1
-    }).sum();
+    let s: f64 = (0..n)
+        .map(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % n]);
+            a.0 * b.1 - b.0 * a.1
+        })
+        .sum();
     s.abs() / 2.0
 }

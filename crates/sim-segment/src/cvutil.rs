@@ -33,7 +33,8 @@ pub fn image_from_mat(m: &Mat) -> Result<Image, SegmentError> {
 
 /// Copy an [`Image`] into a new `CV_8UC3` Mat.
 pub fn image_to_mat(img: &Image) -> Result<Mat, SegmentError> {
-    let mut m = Mat::new_rows_cols_with_default(img.height() as i32, img.width() as i32, core::CV_8UC3, Scalar::all(0.0))?;
+    let mut m =
+        Mat::new_rows_cols_with_default(img.height() as i32, img.width() as i32, core::CV_8UC3, Scalar::all(0.0))?;
     m.data_bytes_mut()?.copy_from_slice(img.data());
     Ok(m)
 }

@@ -9,11 +9,11 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::Segmenter;
 use crate::cvutil::{distance_transform, load_image, load_mask};
 use crate::error::SegmentError;
 use crate::metrics::{area_ratio, boundary_f, iou};
-use crate::types::{Mask, Mode, SegmentInput, Seed};
-use crate::Segmenter;
+use crate::types::{Mask, Mode, Seed, SegmentInput};
 
 /// Evaluation settings.
 #[derive(Clone, Debug, Serialize)]
@@ -213,7 +213,13 @@ mod click_tests {
 }
 
 /// Run the protocol on one image.
-pub fn eval_image(name: &str, img: &crate::Image, gt: &Mask, seg: &dyn Segmenter, cfg: &EvalConfig) -> Result<ImageResult, SegmentError> {
+pub fn eval_image(
+    name: &str,
+    img: &crate::Image,
+    gt: &Mask,
+    seg: &dyn Segmenter,
+    cfg: &EvalConfig,
+) -> Result<ImageResult, SegmentError> {
     let mut seeds: Vec<Seed> = Vec::new();
     let mut prev: Option<Mask> = None;
     let (mut ious, mut bfs) = (Vec::new(), Vec::new());
@@ -278,7 +284,9 @@ pub fn run_with(dataset_dir: &Path, seg: &dyn Segmenter, cfg: &EvalConfig) -> Re
     }
     let n = per.len().max(1) as f64;
     let mean = |f: &dyn Fn(&ImageResult) -> f64| per.iter().map(f).sum::<f64>() / n;
-    let curve = |f: &dyn Fn(&ImageResult) -> &Vec<f64>| (1..=cfg.max_clicks).map(|k| per.iter().map(|r| at(f(r), k)).sum::<f64>() / n).collect::<Vec<_>>();
+    let curve = |f: &dyn Fn(&ImageResult) -> &Vec<f64>| {
+        (1..=cfg.max_clicks).map(|k| per.iter().map(|r| at(f(r), k)).sum::<f64>() / n).collect::<Vec<_>>()
+    };
     let calls: usize = per.iter().map(|r| r.ious.len()).sum();
     let ms = per.iter().map(|r| r.ms_per_click * r.ious.len() as f64).sum::<f64>() / calls.max(1) as f64;
     Ok(EvalReport {

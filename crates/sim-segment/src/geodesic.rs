@@ -5,11 +5,11 @@
 //! for Fast Interactive Image and Video Segmentation and Matting" (ICCV 2007): every pixel
 //! takes the label of the geodesically nearest seed set.
 
+use crate::Segmenter;
 use crate::error::SegmentError;
 use crate::types::{Mask, SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
 use crate::work::{Cache, WorkImage, keep_components, paint_disk};
-use crate::Segmenter;
 
 /// Unreached distance.
 pub const INF: f32 = f32::INFINITY;
@@ -120,7 +120,15 @@ pub struct GeodesicConfig {
 
 impl Default for GeodesicConfig {
     fn default() -> Self {
-        Self { work_side: 320, eps: 0.15, gamma: 1.0, seed_radius: 3.0, prev_offset: 60.0, border_offset: 40.0, passes: 2 }
+        Self {
+            work_side: 320,
+            eps: 0.15,
+            gamma: 1.0,
+            seed_radius: 3.0,
+            prev_offset: 60.0,
+            border_offset: 40.0,
+            passes: 2,
+        }
     }
 }
 
@@ -193,7 +201,11 @@ pub fn geodesic_labels(
     }
     graph.distance(&mut dp, cfg.passes);
     graph.distance(&mut dn, cfg.passes);
-    let margin: Vec<f32> = dp.iter().zip(&dn).map(|(a, b)| if a.is_finite() || b.is_finite() { b.min(1e6) - a.min(1e6) } else { 0.0 }).collect();
+    let margin: Vec<f32> = dp
+        .iter()
+        .zip(&dn)
+        .map(|(a, b)| if a.is_finite() || b.is_finite() { b.min(1e6) - a.min(1e6) } else { 0.0 })
+        .collect();
     let fg = margin.iter().zip(&sn).map(|(&m, &neg)| u8::from(m > 0.0 && neg == 0)).collect();
     Ok(GeoLabels { fg, margin })
 }
@@ -211,7 +223,10 @@ impl GeodesicSegmenter {
     pub fn new(cfg: GeodesicConfig) -> Self {
         Self { cfg, cache: Cache::new(4) }
     }
-    pub(crate) fn prepared(&self, input: &SegmentInput<'_>) -> Result<std::sync::Arc<(WorkImage, GeoGraph)>, SegmentError> {
+    pub(crate) fn prepared(
+        &self,
+        input: &SegmentInput<'_>,
+    ) -> Result<std::sync::Arc<(WorkImage, GeoGraph)>, SegmentError> {
         let key = (input.image.content_hash(), self.cfg.work_side as u64);
         self.cache.get_or(key, || {
             let wi = WorkImage::build(input.image, self.cfg.work_side)?;

@@ -25,13 +25,13 @@ use opencv::core::{self, Mat, Rect, Scalar};
 use opencv::imgproc;
 use opencv::prelude::*;
 
+use crate::Segmenter;
 use crate::error::SegmentError;
 use crate::geodesic::{GeoGraph, GeodesicConfig, geodesic_labels};
 use crate::refine::{Models, refine_band};
 use crate::types::{SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
 use crate::work::{Cache, WorkImage, fill_small_holes, keep_components, paint_disk};
-use crate::Segmenter;
 
 const BGD: u8 = imgproc::GC_BGD as u8;
 const FGD: u8 = imgproc::GC_FGD as u8;
@@ -114,7 +114,10 @@ impl GrabCutSegmenter {
     }
     /// Plain seeded GrabCut (box init), the baseline.
     pub fn plain() -> Self {
-        Self::new("grabcut", GrabCutConfig { init: Init::Box, reuse_models: false, refine_side: 0, ..GrabCutConfig::default() })
+        Self::new(
+            "grabcut",
+            GrabCutConfig { init: Init::Box, reuse_models: false, refine_side: 0, ..GrabCutConfig::default() },
+        )
     }
     /// Geodesic initialisation + GrabCut refinement (the default: 256 px, 1 iteration, colour
     /// models carried over between the rounds of a session, boundary band re-solved at 480 px).
@@ -136,7 +139,12 @@ impl GrabCutSegmenter {
 }
 
 /// Build the GrabCut label map at working resolution.
-fn init_labels(input: &SegmentInput<'_>, wi: &WorkImage, g: &GeoGraph, cfg: &GrabCutConfig) -> Result<Vec<u8>, SegmentError> {
+fn init_labels(
+    input: &SegmentInput<'_>,
+    wi: &WorkImage,
+    g: &GeoGraph,
+    cfg: &GrabCutConfig,
+) -> Result<Vec<u8>, SegmentError> {
     let (w, h) = (wi.w, wi.h);
     let n = (w * h) as usize;
     let mut lab = match (cfg.init, input.prev_mask) {
@@ -227,7 +235,8 @@ impl Segmenter for GrabCutSegmenter {
             (true, Some(m)) => self.models.get((img_hash, m.content_hash())),
             _ => None,
         };
-        let (mut out, models) = coarse_cut(wi, &lab, &init_fg, self.cfg.crop_margin, self.cfg.iterations, prior.as_deref())?;
+        let (mut out, models) =
+            coarse_cut(wi, &lab, &init_fg, self.cfg.crop_margin, self.cfg.iterations, prior.as_deref())?;
         let pos: Vec<(u32, u32)> = input.seeds.iter().filter(|s| s.is_positive()).map(|s| wi.seed_xy(s)).collect();
         keep_components(&mut out, w, h, &pos);
         fill_small_holes(&mut out, w, h, (w * h / 400) as usize);
@@ -241,7 +250,17 @@ impl Segmenter for GrabCutSegmenter {
                 })?;
                 let ratio = (hi.0.scale / wi.scale) as f32;
                 let band = (self.cfg.refine_band * ratio).ceil().max(1.0) as i32;
-                let fine = refine_band(wi, &out, &hi.0, &hi.1, input.seeds, self.cfg.seed_radius * ratio, input.roi, models, band)?;
+                let fine = refine_band(
+                    wi,
+                    &out,
+                    &hi.0,
+                    &hi.1,
+                    input.seeds,
+                    self.cfg.seed_radius * ratio,
+                    input.roi,
+                    models,
+                    band,
+                )?;
                 hi.0.up_mask(&fine)?
             }
             _ => wi.up_mask(&out)?,
@@ -257,7 +276,14 @@ impl Segmenter for GrabCutSegmenter {
 /// Returns the 0/1 map and the colour models (None when GrabCut could not run:
 /// one class absent). With `prior` models, GrabCut starts from them (`GC_EVAL`)
 /// instead of a k-means initialisation.
-fn coarse_cut(wi: &WorkImage, lab: &[u8], init_fg: &[u8], margin: f32, iterations: i32, prior: Option<&Models>) -> Result<(Vec<u8>, Option<Models>), SegmentError> {
+fn coarse_cut(
+    wi: &WorkImage,
+    lab: &[u8],
+    init_fg: &[u8],
+    margin: f32,
+    iterations: i32,
+    prior: Option<&Models>,
+) -> Result<(Vec<u8>, Option<Models>), SegmentError> {
     let (w, h) = (wi.w, wi.h);
     let mut out = init_fg.to_vec();
     let Some(rc) = crop_rect(lab, w, h, margin) else { return Ok((out, None)) };

@@ -73,7 +73,11 @@ pub fn refine_band(
     let up = crate::cvutil::resize_gray(lo.w, lo.h, &v, w, h, imgproc::INTER_LINEAR)?;
     let bin: Vec<u8> = up.iter().map(|&b| if b >= 128 { 255 } else { 0 }).collect();
     let m = crate::cvutil::gray_to_mat(w, h, &bin)?;
-    let k = imgproc::get_structuring_element(imgproc::MORPH_ELLIPSE, Size::new(2 * band + 1, 2 * band + 1), Point::new(-1, -1))?;
+    let k = imgproc::get_structuring_element(
+        imgproc::MORPH_ELLIPSE,
+        Size::new(2 * band + 1, 2 * band + 1),
+        Point::new(-1, -1),
+    )?;
     let (mut inner, mut outer) = (Mat::default(), Mat::default());
     let bv = imgproc::morphology_default_border_value()?;
     imgproc::erode(&m, &mut inner, &k, Point::new(-1, -1), 1, core::BORDER_CONSTANT, bv)?;

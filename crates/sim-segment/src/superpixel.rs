@@ -4,14 +4,14 @@
 //! takes the label of the nearest seed set in mean-colour distance (Bai & Sapiro 2007 on a
 //! region graph), with the previous mask as weak sources.
 
-use std::collections::{BTreeSet, BinaryHeap};
 use std::cmp::Ordering;
+use std::collections::{BTreeSet, BinaryHeap};
 
+use crate::Segmenter;
 use crate::error::SegmentError;
 use crate::types::{SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
 use crate::work::{Cache, WorkImage, keep_components};
-use crate::Segmenter;
 
 /// A SLIC over-segmentation of a working image.
 #[derive(Debug)]
@@ -89,7 +89,12 @@ pub fn slic(w: u32, h: u32, lab: &[[f32; 3]], n_sp: u32, m: f32) -> Superpixels 
         stack.push(st);
         while let Some(i) = stack.pop() {
             let (x, y) = (i % w, i / w);
-            let nb = [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)];
+            let nb = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (y + 1 < h).then(|| i + w),
+            ];
             for j in nb.into_iter().flatten() {
                 if out[j] == u32::MAX && labels[j] == labels[st] {
                     out[j] = next;
@@ -138,7 +143,8 @@ impl Ord for Node {
 
 fn graph_dist(sp: &Superpixels, init: &[f32], step: f32) -> Vec<f32> {
     let mut d = init.to_vec();
-    let mut heap: BinaryHeap<Node> = d.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, &v)| Node(v, i as u32)).collect();
+    let mut heap: BinaryHeap<Node> =
+        d.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, &v)| Node(v, i as u32)).collect();
     while let Some(Node(c, i)) = heap.pop() {
         if c > d[i as usize] {
             continue;
@@ -176,7 +182,14 @@ pub struct SuperpixelConfig {
 
 impl Default for SuperpixelConfig {
     fn default() -> Self {
-        Self { work_side: 320, n_superpixels: 1200, compactness: 10.0, prev_offset: 40.0, border_offset: 30.0, step: 1.0 }
+        Self {
+            work_side: 320,
+            n_superpixels: 1200,
+            compactness: 10.0,
+            prev_offset: 40.0,
+            border_offset: 30.0,
+            step: 1.0,
+        }
     }
 }
 

@@ -9,12 +9,12 @@ use opencv::prelude::*;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::Segmenter;
 use crate::cvutil;
 use crate::error::SegmentError;
 use crate::types::{Mask, SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
 use crate::work::Cache;
-use crate::Segmenter;
 
 /// Parameters of [`ThinSegmenter`].
 #[derive(Clone, Debug)]
@@ -37,7 +37,15 @@ pub struct ThinConfig {
 
 impl Default for ThinConfig {
     fn default() -> Self {
-        Self { sigmas: vec![1.0, 1.5, 2.0, 3.0], beta: 0.5, c_frac: 0.25, threshold: 0.4, snap_radius: 5, weak_cost: 4.0, max_reach: 2000.0 }
+        Self {
+            sigmas: vec![1.0, 1.5, 2.0, 3.0],
+            beta: 0.5,
+            c_frac: 0.25,
+            threshold: 0.4,
+            snap_radius: 5,
+            weak_cost: 4.0,
+            max_reach: 2000.0,
+        }
     }
 }
 

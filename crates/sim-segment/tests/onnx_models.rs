@@ -4,7 +4,7 @@
 
 use prost::Message;
 use sim_segment::onnx::{ClickMapSegmenter, PromptSegmenter};
-use sim_segment::{Image, SegmentInput, Seed, Segmenter};
+use sim_segment::{Image, Seed, SegmentInput, Segmenter};
 use std::path::{Path, PathBuf};
 
 #[derive(Clone, PartialEq, Message)]
@@ -123,7 +123,9 @@ fn vi(name: &str, dims: &[D]) -> ValueInfoProto {
         .collect();
     ValueInfoProto {
         name: name.into(),
-        r#type: Some(TypeProto { tensor_type: Some(TensorTypeProto { elem_type: FLOAT, shape: Some(TensorShapeProto { dim }) }) }),
+        r#type: Some(TypeProto {
+            tensor_type: Some(TensorTypeProto { elem_type: FLOAT, shape: Some(TensorShapeProto { dim }) }),
+        }),
     }
 }
 
@@ -165,7 +167,8 @@ fn tmp_dir(tag: &str) -> PathBuf {
 
 /// Initialise ort from ORT_DYLIB_PATH or the workspace's bundled library.
 fn ensure_dylib() {
-    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1"));
+    let p =
+        Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1"));
     sim_segment::onnx::environment_from(Some(p)).expect("onnx runtime environment (set ORT_DYLIB_PATH)");
 }
 

@@ -7,7 +7,7 @@ use sim_segment::grabcut::GrabCutSegmenter;
 use sim_segment::metrics::iou;
 use sim_segment::superpixel::SuperpixelSegmenter;
 use sim_segment::thin::ThinSegmenter;
-use sim_segment::{Image, Mask, Mode, Roi, SegmentError, SegmentInput, Seed, Segmenter, default_segmenter};
+use sim_segment::{Image, Mask, Mode, Roi, Seed, SegmentError, SegmentInput, Segmenter, default_segmenter};
 
 /// A red disk (radius 70) on a textured green/grey background, 320x240.
 fn disk_scene() -> (Image, Mask) {
@@ -108,7 +108,8 @@ fn thin_mode_finds_line() {
     let (img, gt) = line_scene();
     let seeds = [Seed::pos(100, 80)];
     let seg = default_segmenter();
-    let out = seg.segment(&SegmentInput { mode: Mode::ThinStructure, ..SegmentInput::new(&img, &seeds) }).expect("thin");
+    let out =
+        seg.segment(&SegmentInput { mode: Mode::ThinStructure, ..SegmentInput::new(&img, &seeds) }).expect("thin");
     let f = sim_segment::metrics::boundary_f(&out.mask, &gt, 2.0).expect("bf");
     let v = iou(&out.mask, &gt);
     assert!(f > 0.9 && v > 0.3, "BF {f} IoU {v}");
@@ -202,7 +203,13 @@ fn big_disk_scene() -> (Image, Mask) {
         for x in 0..w {
             let inside = (x as f32 - 340.0).powi(2) + (y as f32 - 240.0).powi(2) <= 140.0f32.powi(2);
             let [b, g, r] = small.px((x / 2) as usize, (y / 2) as usize);
-            let (b, g, r) = if inside { (40, 40, r.max(180)) } else if r > 150 { (90, 140, 90) } else { (b, g, r) };
+            let (b, g, r) = if inside {
+                (40, 40, r.max(180))
+            } else if r > 150 {
+                (90, 140, 90)
+            } else {
+                (b, g, r)
+            };
             img.extend([b, g, r]);
             gt.push(u8::from(inside));
         }

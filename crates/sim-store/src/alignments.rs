@@ -5,13 +5,13 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::anchors::anchor_name;
 use crate::db::{push_after, push_order};
 use crate::error::{Error, Result, insert_error};
 use crate::maps::map_name;
 use crate::page::{Cursor, Page, PageRequest};
 use crate::pose::Pose;
-use crate::Store;
 
 /// T_cq^cr for one anchor of an alignment.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,7 +123,13 @@ impl Store {
 
     /// Creates alignment `id` in `site` with its observations, in one
     /// transaction; idempotent on `request_id`.
-    pub async fn create_alignment(&self, site: &str, id: &str, new: &NewAlignment, request_id: Option<&str>) -> Result<AlignmentRow> {
+    pub async fn create_alignment(
+        &self,
+        site: &str,
+        id: &str,
+        new: &NewAlignment,
+        request_id: Option<&str>,
+    ) -> Result<AlignmentRow> {
         let name = alignment_name(site, id);
         let (t, q) = (&new.transform, new.query_local_pose.as_ref());
         let mut tx = self.pool.begin().await?;
@@ -198,7 +204,11 @@ impl Store {
             .bind(o.inlier_count)
             .execute(&mut *tx)
             .await
-            .map_err(|e| insert_error(e, "observation", &name, |_| Error::not_found("anchor", anchor_name(site, &o.anchor_map_id, &o.anchor_id))))?;
+            .map_err(|e| {
+                insert_error(e, "observation", &name, |_| {
+                    Error::not_found("anchor", anchor_name(site, &o.anchor_map_id, &o.anchor_id))
+                })
+            })?;
         }
         tx.commit().await?;
         self.one_alignment(&row).await
@@ -206,17 +216,23 @@ impl Store {
 
     /// The alignment `site/id` with its observations.
     pub async fn get_alignment(&self, site: &str, id: &str) -> Result<AlignmentRow> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM alignments WHERE site_id = $1 AND id = $2")))
-            .bind(site)
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?
-            .ok_or_else(|| Error::not_found("alignment", alignment_name(site, id)))?;
+        let row =
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM alignments WHERE site_id = $1 AND id = $2")))
+                .bind(site)
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?
+                .ok_or_else(|| Error::not_found("alignment", alignment_name(site, id)))?;
         self.one_alignment(&row).await
     }
 
     /// Lists the alignments of `site` matching `filter`.
-    pub async fn list_alignments(&self, site: &str, filter: &AlignmentFilter, page: &PageRequest) -> Result<Page<AlignmentRow>> {
+    pub async fn list_alignments(
+        &self,
+        site: &str,
+        filter: &AlignmentFilter,
+        page: &PageRequest,
+    ) -> Result<Page<AlignmentRow>> {
         let cursor = page.cursor(1)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {COLS} FROM alignments al WHERE site_id = "));
         qb.push_bind(site.to_string());
@@ -224,12 +240,14 @@ impl Store {
             qb.push(" AND device_id = ").push_bind(d.clone());
         }
         if let Some((m, a)) = &filter.anchor {
-            qb.push(" AND EXISTS (SELECT 1 FROM alignment_observations o WHERE o.site_id = al.site_id \
-                      AND o.alignment_id = al.id AND o.anchor_map_id = ")
-                .push_bind(m.clone())
-                .push(" AND o.anchor_id = ")
-                .push_bind(a.clone())
-                .push(")");
+            qb.push(
+                " AND EXISTS (SELECT 1 FROM alignment_observations o WHERE o.site_id = al.site_id \
+                      AND o.alignment_id = al.id AND o.anchor_map_id = ",
+            )
+            .push_bind(m.clone())
+            .push(" AND o.anchor_id = ")
+            .push_bind(a.clone())
+            .push(")");
         }
         push_after(&mut qb, cursor.as_ref(), "create_time", &["id"]);
         push_order(&mut qb, page, "create_time", &["id"]);

@@ -5,13 +5,13 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::maps::map_name;
 use crate::page::{Cursor, Page, PageRequest};
 use crate::pose::Pose;
 use crate::wkb::P3;
-use crate::Store;
 
 /// Pinhole intrinsics as stored.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -117,7 +117,14 @@ fn decode(row: &PgRow) -> Result<AnchorRow> {
 
 impl Store {
     /// Creates anchor `id` of `site/map`; idempotent on `request_id`.
-    pub async fn create_anchor(&self, site: &str, map: &str, id: &str, new: &NewAnchor, request_id: Option<&str>) -> Result<AnchorRow> {
+    pub async fn create_anchor(
+        &self,
+        site: &str,
+        map: &str,
+        id: &str,
+        new: &NewAnchor,
+        request_id: Option<&str>,
+    ) -> Result<AnchorRow> {
         let name = anchor_name(site, map, id);
         let (p, c) = (&new.pose, &new.camera);
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
@@ -188,14 +195,27 @@ impl Store {
 
     /// Lists anchors of `site/map`, optionally only those whose camera centre
     /// lies within `radius` metres of `near`.
-    pub async fn list_anchors(&self, site: &str, map: &str, near: Option<(P3, f64)>, full: bool, page: &PageRequest) -> Result<Page<AnchorRow>> {
+    pub async fn list_anchors(
+        &self,
+        site: &str,
+        map: &str,
+        near: Option<(P3, f64)>,
+        full: bool,
+        page: &PageRequest,
+    ) -> Result<Page<AnchorRow>> {
         let cursor = page.cursor(1)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {} FROM anchors WHERE site_id = ", cols(full)));
         qb.push_bind(site.to_string()).push(" AND map_id = ").push_bind(map.to_string());
         if let Some(([x, y, z], r)) = near {
             qb.push(" AND ST_3DDWithin(position, ST_MakePoint(")
-                .push_bind(x).push(", ").push_bind(y).push(", ").push_bind(z)
-                .push("), ").push_bind(r).push(")");
+                .push_bind(x)
+                .push(", ")
+                .push_bind(y)
+                .push(", ")
+                .push_bind(z)
+                .push("), ")
+                .push_bind(r)
+                .push(")");
         }
         push_after(&mut qb, cursor.as_ref(), "create_time", &["id"]);
         push_order(&mut qb, page, "create_time", &["id"]);
@@ -206,7 +226,14 @@ impl Store {
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
     /// Returns the full anchor.
-    pub async fn update_anchor(&self, site: &str, map: &str, id: &str, patch: &AnchorPatch, expected_version: i64) -> Result<AnchorRow> {
+    pub async fn update_anchor(
+        &self,
+        site: &str,
+        map: &str,
+        id: &str,
+        patch: &AnchorPatch,
+        expected_version: i64,
+    ) -> Result<AnchorRow> {
         let p = patch.pose.clone().unwrap_or_else(|| Pose::identity("", ""));
         let c = patch.camera.clone().unwrap_or_default();
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(

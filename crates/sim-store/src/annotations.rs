@@ -10,12 +10,12 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::inspections::inspection_name;
 use crate::page::{Cursor, Page, PageRequest};
 use crate::wkb::{self, P3};
-use crate::Store;
 
 /// The geometry of an annotation, in the frame of its inspection's map.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,7 +120,11 @@ fn decode(row: &PgRow) -> Result<AnnotationRow> {
     let frame: String = row.try_get("geometry_frame")?;
     let geometry = match kind.as_deref() {
         None => None,
-        Some("box") => Some(AnnotationGeometry::Box { frame, min: p3(row.try_get("box_min")?)?, max: p3(row.try_get("box_max")?)? }),
+        Some("box") => Some(AnnotationGeometry::Box {
+            frame,
+            min: p3(row.try_get("box_min")?)?,
+            max: p3(row.try_get("box_max")?)?,
+        }),
         Some(k) => {
             let bytes: Vec<u8> = row.try_get("geometry_wkb")?;
             match (k, wkb::decode(&bytes)?) {
@@ -229,7 +233,9 @@ impl Store {
         if let Some(row) = row {
             return decode(&row);
         }
-        let sql = format!("SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = $1 AND a.inspection_id = $2 AND a.request_id = $3");
+        let sql = format!(
+            "SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = $1 AND a.inspection_id = $2 AND a.request_id = $3"
+        );
         let row = sqlx::query(sqlx::AssertSqlSafe(sql))
             .bind(site)
             .bind(inspection)
@@ -242,7 +248,9 @@ impl Store {
 
     /// The annotation `site/inspection/id`.
     pub async fn get_annotation(&self, site: &str, inspection: &str, id: &str) -> Result<AnnotationRow> {
-        let sql = format!("SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = $1 AND a.inspection_id = $2 AND a.id = $3");
+        let sql = format!(
+            "SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = $1 AND a.inspection_id = $2 AND a.id = $3"
+        );
         let row = sqlx::query(sqlx::AssertSqlSafe(sql))
             .bind(site)
             .bind(inspection)
@@ -255,7 +263,12 @@ impl Store {
 
     /// Lists annotations of `site` matching `filter`, ordered by
     /// `(create_time, inspection_id, id)`.
-    pub async fn list_annotations(&self, site: &str, filter: &AnnotationFilter, page: &PageRequest) -> Result<Page<AnnotationRow>> {
+    pub async fn list_annotations(
+        &self,
+        site: &str,
+        filter: &AnnotationFilter,
+        page: &PageRequest,
+    ) -> Result<Page<AnnotationRow>> {
         let cursor = page.cursor(2)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = "));
         qb.push_bind(site.to_string());
@@ -282,9 +295,17 @@ impl Store {
             // Index prefilter on the sphere's bounding box, then the exact test
             // (distance to the solid box for boxes, 3D distance otherwise).
             qb.push(" AND a.geometry &&& ST_3DMakeBox(ST_MakePoint(")
-                .push_bind(x - r).push(", ").push_bind(y - r).push(", ").push_bind(z - r)
+                .push_bind(x - r)
+                .push(", ")
+                .push_bind(y - r)
+                .push(", ")
+                .push_bind(z - r)
                 .push("), ST_MakePoint(")
-                .push_bind(x + r).push(", ").push_bind(y + r).push(", ").push_bind(z + r)
+                .push_bind(x + r)
+                .push(", ")
+                .push_bind(y + r)
+                .push(", ")
+                .push_bind(z + r)
                 .push(")) AND (CASE WHEN a.geometry_kind = 'box' THEN sqrt(");
             for (i, c) in [x, y, z].into_iter().enumerate() {
                 let idx = i + 1;
@@ -297,28 +318,47 @@ impl Store {
                     .push_bind(c)
                     .push(format!(" - a.box_max[{idx}]), 2)"));
             }
-            qb.push(") <= ").push_bind(r).push(" ELSE ST_3DDWithin(a.geometry, ST_MakePoint(")
-                .push_bind(x).push(", ").push_bind(y).push(", ").push_bind(z)
-                .push("), ").push_bind(r).push(") END)");
+            qb.push(") <= ")
+                .push_bind(r)
+                .push(" ELSE ST_3DDWithin(a.geometry, ST_MakePoint(")
+                .push_bind(x)
+                .push(", ")
+                .push_bind(y)
+                .push(", ")
+                .push_bind(z)
+                .push("), ")
+                .push_bind(r)
+                .push(") END)");
         }
         if let Some((min, max)) = filter.within_box {
             // Bounding boxes intersect (exact for points and boxes); a polygon
             // also needs to lie inside the box or cross one of its faces.
             let surface = wkb::box_surface(min, max);
             qb.push(" AND a.geometry &&& ST_GeomFromWKB(").push_bind(surface.clone()).push(", 0)");
-            qb.push(" AND (a.geometry_kind <> 'boundary' OR (ST_XMin(a.geometry) >= ").push_bind(min[0])
-                .push(" AND ST_XMax(a.geometry) <= ").push_bind(max[0])
-                .push(" AND ST_YMin(a.geometry) >= ").push_bind(min[1])
-                .push(" AND ST_YMax(a.geometry) <= ").push_bind(max[1])
-                .push(" AND ST_ZMin(a.geometry) >= ").push_bind(min[2])
-                .push(" AND ST_ZMax(a.geometry) <= ").push_bind(max[2])
-                .push(") OR ST_3DIntersects(a.geometry, ST_GeomFromWKB(").push_bind(surface).push(", 0)))");
+            qb.push(" AND (a.geometry_kind <> 'boundary' OR (ST_XMin(a.geometry) >= ")
+                .push_bind(min[0])
+                .push(" AND ST_XMax(a.geometry) <= ")
+                .push_bind(max[0])
+                .push(" AND ST_YMin(a.geometry) >= ")
+                .push_bind(min[1])
+                .push(" AND ST_YMax(a.geometry) <= ")
+                .push_bind(max[1])
+                .push(" AND ST_ZMin(a.geometry) >= ")
+                .push_bind(min[2])
+                .push(" AND ST_ZMax(a.geometry) <= ")
+                .push_bind(max[2])
+                .push(") OR ST_3DIntersects(a.geometry, ST_GeomFromWKB(")
+                .push_bind(surface)
+                .push(", 0)))");
         }
         push_after(&mut qb, cursor.as_ref(), "a.create_time", &["a.inspection_id", "a.id"]);
         push_order(&mut qb, page, "a.create_time", &["a.inspection_id", "a.id"]);
         let rows = qb.build().fetch_all(&self.pool).await?;
         let rows = rows.iter().map(decode).collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(rows, page, |r| Cursor { create_time: r.create_time, keys: vec![r.inspection_id.clone(), r.id.clone()] }))
+        Ok(Page::from_rows(rows, page, |r| Cursor {
+            create_time: r.create_time,
+            keys: vec![r.inspection_id.clone(), r.id.clone()],
+        }))
     }
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).

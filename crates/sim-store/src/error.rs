@@ -45,10 +45,7 @@ impl Error {
 
     /// Whether the failure is transient (pool exhausted, connection lost).
     pub fn is_unavailable(&self) -> bool {
-        matches!(
-            self,
-            Error::Database(sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_))
-        )
+        matches!(self, Error::Database(sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_)))
     }
 }
 
@@ -69,17 +66,14 @@ pub(crate) fn missing_or_conflict(current: Option<i64>, kind: &'static str, name
 
 /// Maps an INSERT failure: unique violations become AlreadyExists, foreign-key
 /// violations go through `fk` (given the constraint name), the rest stay Database.
-pub(crate) fn insert_error(
-    e: sqlx::Error,
-    kind: &'static str,
-    name: &str,
-    fk: impl Fn(&str) -> Error,
-) -> Error {
+pub(crate) fn insert_error(e: sqlx::Error, kind: &'static str, name: &str, fk: impl Fn(&str) -> Error) -> Error {
     if let sqlx::Error::Database(db) = &e {
         match db.code().as_deref() {
             Some("23505") => return Error::AlreadyExists { kind, name: name.to_string() },
             Some("23503") => return fk(db.constraint().unwrap_or("")),
-            Some("23514") => return Error::invalid(format!("{kind}: value violates {}", db.constraint().unwrap_or("a check"))),
+            Some("23514") => {
+                return Error::invalid(format!("{kind}: value violates {}", db.constraint().unwrap_or("a check")));
+            }
             _ => {}
         }
     }

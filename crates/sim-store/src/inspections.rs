@@ -2,11 +2,11 @@
 
 use chrono::{DateTime, Utc};
 
+use crate::Store;
 use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
 use crate::structures::structure_name;
-use crate::Store;
 
 /// A stored inspection.
 #[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
@@ -81,7 +81,13 @@ fn fk_error(site: &str, structure: &str, map: Option<&str>) -> impl Fn(&str) -> 
 
 impl Store {
     /// Creates inspection `id` in `site`; idempotent on `request_id`.
-    pub async fn create_inspection(&self, site: &str, id: &str, new: &NewInspection, request_id: Option<&str>) -> Result<InspectionRow> {
+    pub async fn create_inspection(
+        &self,
+        site: &str,
+        id: &str,
+        new: &NewInspection,
+        request_id: Option<&str>,
+    ) -> Result<InspectionRow> {
         let name = inspection_name(site, id);
         let row = sqlx::query_as::<_, InspectionRow>(
             "INSERT INTO inspections (site_id, id, structure_id, map_id, display_name, description, state, \
@@ -130,7 +136,12 @@ impl Store {
     }
 
     /// Lists the inspections of `site` matching `filter`.
-    pub async fn list_inspections(&self, site: &str, filter: &InspectionFilter, page: &PageRequest) -> Result<Page<InspectionRow>> {
+    pub async fn list_inspections(
+        &self,
+        site: &str,
+        filter: &InspectionFilter,
+        page: &PageRequest,
+    ) -> Result<Page<InspectionRow>> {
         let cursor = page.cursor(1)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {COLS} FROM inspections WHERE site_id = "));
         qb.push_bind(site.to_string());
@@ -150,7 +161,13 @@ impl Store {
     }
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
-    pub async fn update_inspection(&self, site: &str, id: &str, patch: &InspectionPatch, expected_version: i64) -> Result<InspectionRow> {
+    pub async fn update_inspection(
+        &self,
+        site: &str,
+        id: &str,
+        patch: &InspectionPatch,
+        expected_version: i64,
+    ) -> Result<InspectionRow> {
         let structure = patch.structure_id.clone().unwrap_or_default();
         let map = patch.map_id.clone().flatten();
         let row = sqlx::query_as::<_, InspectionRow>(
@@ -180,10 +197,19 @@ impl Store {
         .bind(expected_version)
         .fetch_optional(&self.pool)
         .await
-        .map_err(|e| insert_error(e, "inspection", &inspection_name(site, id), fk_error(site, &structure, map.as_deref())))?;
+        .map_err(|e| {
+            insert_error(e, "inspection", &inspection_name(site, id), fk_error(site, &structure, map.as_deref()))
+        })?;
         match row {
             Some(r) => Ok(r),
-            None => Err(version_error(&self.pool, "SELECT version FROM inspections WHERE site_id = $1 AND id = $2", &[site, id], "inspection", inspection_name(site, id)).await),
+            None => Err(version_error(
+                &self.pool,
+                "SELECT version FROM inspections WHERE site_id = $1 AND id = $2",
+                &[site, id],
+                "inspection",
+                inspection_name(site, id),
+            )
+            .await),
         }
     }
 

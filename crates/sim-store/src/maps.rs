@@ -6,11 +6,11 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::db::{push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
 use crate::wkb::P3;
-use crate::Store;
 
 /// A stored map with its assets.
 #[derive(Debug, Clone, PartialEq)]
@@ -150,12 +150,13 @@ impl Store {
         if let Some(row) = row {
             return self.one_map(row).await;
         }
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM maps WHERE site_id = $1 AND request_id = $2")))
-            .bind(site)
-            .bind(request_id)
-            .fetch_optional(&self.pool)
-            .await?
-            .ok_or_else(|| Error::not_found("map", name))?;
+        let row =
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM maps WHERE site_id = $1 AND request_id = $2")))
+                .bind(site)
+                .bind(request_id)
+                .fetch_optional(&self.pool)
+                .await?
+                .ok_or_else(|| Error::not_found("map", name))?;
         self.one_map(row).await
     }
 
@@ -206,7 +207,14 @@ impl Store {
         .await?;
         match row {
             Some(row) => self.one_map(row).await,
-            None => Err(version_error(&self.pool, "SELECT version FROM maps WHERE site_id = $1 AND id = $2", &[site, id], "map", map_name(site, id)).await),
+            None => Err(version_error(
+                &self.pool,
+                "SELECT version FROM maps WHERE site_id = $1 AND id = $2",
+                &[site, id],
+                "map",
+                map_name(site, id),
+            )
+            .await),
         }
     }
 
@@ -214,11 +222,12 @@ impl Store {
     /// alignments.
     pub async fn delete_map(&self, site: &str, id: &str, expected_version: i64) -> Result<()> {
         let mut tx = self.pool.begin().await?;
-        let keys: Vec<String> = sqlx::query_scalar("SELECT object_key FROM map_assets WHERE site_id = $1 AND map_id = $2")
-            .bind(site)
-            .bind(id)
-            .fetch_all(&mut *tx)
-            .await?;
+        let keys: Vec<String> =
+            sqlx::query_scalar("SELECT object_key FROM map_assets WHERE site_id = $1 AND map_id = $2")
+                .bind(site)
+                .bind(id)
+                .fetch_all(&mut *tx)
+                .await?;
         let done = sqlx::query("DELETE FROM maps WHERE site_id = $1 AND id = $2 AND ($3 = 0 OR version = $3)")
             .bind(site)
             .bind(id)
@@ -227,7 +236,14 @@ impl Store {
             .await?;
         if done.rows_affected() == 0 {
             drop(tx);
-            return Err(version_error(&self.pool, "SELECT version FROM maps WHERE site_id = $1 AND id = $2", &[site, id], "map", map_name(site, id)).await);
+            return Err(version_error(
+                &self.pool,
+                "SELECT version FROM maps WHERE site_id = $1 AND id = $2",
+                &[site, id],
+                "map",
+                map_name(site, id),
+            )
+            .await);
         }
         tx.commit().await?;
         crate::db::delete_objects(self.objects.as_ref(), keys).await;
@@ -237,7 +253,14 @@ impl Store {
     /// Records asset `id` of `site/map` whose bytes are already committed.
     /// Returns the row and whether it was created now (`false`: an earlier
     /// upload with the same `request_id` won, and `new.object_key` is unused).
-    pub async fn create_asset(&self, site: &str, map: &str, id: &str, new: &NewAsset, request_id: Option<&str>) -> Result<(AssetRow, bool)> {
+    pub async fn create_asset(
+        &self,
+        site: &str,
+        map: &str,
+        id: &str,
+        new: &NewAsset,
+        request_id: Option<&str>,
+    ) -> Result<(AssetRow, bool)> {
         let name = asset_name(site, map, id);
         let row = sqlx::query_as::<_, AssetRow>(
             "INSERT INTO map_assets (site_id, map_id, id, media_type, size_bytes, sha256, object_key, request_id) \

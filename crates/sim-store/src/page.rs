@@ -123,7 +123,10 @@ mod tests {
 
     #[test]
     fn cursor_round_trips_and_rejects_garbage() {
-        let c = Cursor { create_time: DateTime::from_timestamp_micros(1_700_000_000_123_456).expect("t"), keys: vec!["a".into(), "b-1".into()] };
+        let c = Cursor {
+            create_time: DateTime::from_timestamp_micros(1_700_000_000_123_456).expect("t"),
+            keys: vec!["a".into(), "b-1".into()],
+        };
         assert_eq!(Cursor::decode(&c.encode(7), 2, 7).expect("decodes"), c);
         assert!(Cursor::decode(&c.encode(7), 1, 7).is_err());
         assert!(Cursor::decode("!!!", 1, 0).is_err());

@@ -4,12 +4,12 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::db::{delete_versioned, push_after, push_order};
 use crate::error::{Error, Result, insert_error};
 use crate::maps::map_name;
 use crate::page::{Cursor, Page, PageRequest};
 use crate::pose::Pose;
-use crate::Store;
 
 /// A stored panorama.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,7 +67,14 @@ fn decode(row: &PgRow) -> Result<PanoramaRow> {
 
 impl Store {
     /// Creates panorama `id` of `site/map`; idempotent on `request_id`.
-    pub async fn create_panorama(&self, site: &str, map: &str, id: &str, new: &NewPanorama, request_id: Option<&str>) -> Result<PanoramaRow> {
+    pub async fn create_panorama(
+        &self,
+        site: &str,
+        map: &str,
+        id: &str,
+        new: &NewPanorama,
+        request_id: Option<&str>,
+    ) -> Result<PanoramaRow> {
         let name = panorama_name(site, map, id);
         let p = &new.pose;
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(

@@ -18,7 +18,12 @@ pub struct Pose {
 impl Pose {
     /// Identity from `from_frame` to `to_frame`.
     pub fn identity(from_frame: &str, to_frame: &str) -> Pose {
-        Pose { from_frame: from_frame.into(), to_frame: to_frame.into(), rotation: [1.0, 0.0, 0.0, 0.0], translation: [0.0; 3] }
+        Pose {
+            from_frame: from_frame.into(),
+            to_frame: to_frame.into(),
+            rotation: [1.0, 0.0, 0.0, 0.0],
+            translation: [0.0; 3],
+        }
     }
 
     /// Reads the pose columns with `prefix` from `row`.

@@ -4,10 +4,10 @@ use chrono::{DateTime, Utc};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::db::{push_after, push_order};
 use crate::error::{Error, Result, insert_error, missing_or_conflict};
 use crate::page::{Cursor, Page, PageRequest};
-use crate::Store;
 
 /// A WGS 84 position.
 #[derive(Debug, Clone, Copy, PartialEq)]

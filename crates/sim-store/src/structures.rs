@@ -3,10 +3,10 @@
 
 use chrono::{DateTime, Utc};
 
+use crate::Store;
 use crate::db::{delete_versioned, push_after, push_order, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
-use crate::Store;
 
 /// A stored structure.
 #[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
@@ -72,7 +72,13 @@ pub fn element_name(site: &str, structure: &str, id: &str) -> String {
 
 impl Store {
     /// Creates structure `id` in `site`; idempotent on `request_id`.
-    pub async fn create_structure(&self, site: &str, id: &str, new: &NewStructure, request_id: Option<&str>) -> Result<StructureRow> {
+    pub async fn create_structure(
+        &self,
+        site: &str,
+        id: &str,
+        new: &NewStructure,
+        request_id: Option<&str>,
+    ) -> Result<StructureRow> {
         let name = structure_name(site, id);
         let row = sqlx::query_as::<_, StructureRow>(
             "INSERT INTO structures (site_id, id, display_name, structure_type, description, request_id) \
@@ -127,7 +133,13 @@ impl Store {
     }
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
-    pub async fn update_structure(&self, site: &str, id: &str, patch: &StructurePatch, expected_version: i64) -> Result<StructureRow> {
+    pub async fn update_structure(
+        &self,
+        site: &str,
+        id: &str,
+        patch: &StructurePatch,
+        expected_version: i64,
+    ) -> Result<StructureRow> {
         let row = sqlx::query_as::<_, StructureRow>(
             "UPDATE structures SET display_name = COALESCE($3, display_name), \
              structure_type = COALESCE($4, structure_type), description = COALESCE($5, description), \
@@ -145,7 +157,14 @@ impl Store {
         .await?;
         match row {
             Some(r) => Ok(r),
-            None => Err(version_error(&self.pool, "SELECT version FROM structures WHERE site_id = $1 AND id = $2", &[site, id], "structure", structure_name(site, id)).await),
+            None => Err(version_error(
+                &self.pool,
+                "SELECT version FROM structures WHERE site_id = $1 AND id = $2",
+                &[site, id],
+                "structure",
+                structure_name(site, id),
+            )
+            .await),
         }
     }
 
@@ -164,7 +183,14 @@ impl Store {
     }
 
     /// Creates element `id` of `site/structure`; idempotent on `request_id`.
-    pub async fn create_element(&self, site: &str, structure: &str, id: &str, new: &NewElement, request_id: Option<&str>) -> Result<ElementRow> {
+    pub async fn create_element(
+        &self,
+        site: &str,
+        structure: &str,
+        id: &str,
+        new: &NewElement,
+        request_id: Option<&str>,
+    ) -> Result<ElementRow> {
         let name = element_name(site, structure, id);
         let row = sqlx::query_as::<_, ElementRow>(
             "INSERT INTO elements (site_id, structure_id, id, display_name, element_type, request_id) \
@@ -179,7 +205,9 @@ impl Store {
         .bind(request_id)
         .fetch_optional(&self.pool)
         .await
-        .map_err(|e| insert_error(e, "element", &name, |_| Error::not_found("structure", structure_name(site, structure))))?;
+        .map_err(|e| {
+            insert_error(e, "element", &name, |_| Error::not_found("structure", structure_name(site, structure)))
+        })?;
         match row {
             Some(r) => Ok(r),
             None => sqlx::query_as(

@@ -6,10 +6,10 @@ use sim_kit::Role;
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
+use crate::Store;
 use crate::db::{push_after, push_order};
 use crate::error::{Error, Result};
 use crate::page::{Cursor, Page, PageRequest};
-use crate::Store;
 
 /// A stored token (without its secret).
 #[derive(Debug, Clone, PartialEq)]
@@ -60,10 +60,11 @@ impl Store {
 
     /// The token whose secret hashes to `token_hash`, if any.
     pub async fn find_token_by_hash(&self, token_hash: &str) -> Result<Option<TokenRow>> {
-        let row = sqlx::query("SELECT id, display_name, role, sites, create_time FROM api_tokens WHERE token_hash = $1")
-            .bind(token_hash)
-            .fetch_optional(&self.pool)
-            .await?;
+        let row =
+            sqlx::query("SELECT id, display_name, role, sites, create_time FROM api_tokens WHERE token_hash = $1")
+                .bind(token_hash)
+                .fetch_optional(&self.pool)
+                .await?;
         row.as_ref().map(decode).transpose()
     }
 

@@ -38,7 +38,9 @@ async fn tokens_pagination_idempotency_conflict_cascade() {
     assert_eq!(again.id, "a");
     assert!(matches!(s.get_site("b").await, Err(Error::NotFound { .. })));
     for i in 0..7 {
-        s.create_structure("a", &format!("st{i}"), &NewStructure::default(), Some(&format!("r{i}"))).await.expect("structure");
+        s.create_structure("a", &format!("st{i}"), &NewStructure::default(), Some(&format!("r{i}")))
+            .await
+            .expect("structure");
     }
     let dup = s.create_structure("a", "st0", &NewStructure::default(), None).await;
     assert!(matches!(dup, Err(Error::AlreadyExists { .. })), "{dup:?}");

@@ -101,12 +101,8 @@ impl AdminService for Admin {
         if token.display_name.len() > 256 {
             return Err(Status::invalid_argument("token.display_name: at most 256 characters"));
         }
-        let (row, secret) = self
-            .auth
-            .store()
-            .create_token(&token.display_name, role, &token.sites)
-            .await
-            .map_err(store_status)?;
+        let (row, secret) =
+            self.auth.store().create_token(&token.display_name, role, &token.sites).await.map_err(store_status)?;
         tracing::info!(token = %row.id, role = role.as_str(), "token created");
         Ok(Response::new(pb::CreateTokenResponse { token: Some(token_to_pb(&row)), secret }))
     }

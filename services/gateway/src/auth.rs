@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use sim_kit::principal::{hash_token, Principal, Role};
+use sim_kit::principal::{Principal, Role, hash_token};
 use tonic::Status;
 
 /// How long a verified token is trusted without asking the database again.
@@ -52,8 +52,9 @@ impl Authenticator {
 
     /// The principal of an `authorization` header value (`Bearer <token>`).
     pub async fn authenticate(&self, authorization: Option<&str>) -> Result<Principal, Status> {
-        let value = authorization
-            .ok_or_else(|| Status::unauthenticated("missing authorization header: send `authorization: Bearer <token>`"))?;
+        let value = authorization.ok_or_else(|| {
+            Status::unauthenticated("missing authorization header: send `authorization: Bearer <token>`")
+        })?;
         let token = value
             .strip_prefix("Bearer ")
             .or_else(|| value.strip_prefix("bearer "))
@@ -62,7 +63,12 @@ impl Authenticator {
             .ok_or_else(|| Status::unauthenticated("authorization header must be `Bearer <token>`"))?;
         let hash = hash_token(token);
         if self.bootstrap_hash.as_deref() == Some(hash.as_str()) {
-            return Ok(Principal { subject: "bootstrap".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 });
+            return Ok(Principal {
+                subject: "bootstrap".into(),
+                role: Role::Admin,
+                sites: vec!["*".into()],
+                issued_at: 0,
+            });
         }
         if let Ok(cache) = self.cache.lock() {
             if let Some((p, at)) = cache.get(&hash) {
@@ -78,7 +84,12 @@ impl Authenticator {
         let Some(token) = token else {
             return Err(Status::unauthenticated("unknown or revoked token"));
         };
-        let p = Principal { subject: format!("tokens/{}", token.id), role: token.role, sites: token.sites.clone(), issued_at: 0 };
+        let p = Principal {
+            subject: format!("tokens/{}", token.id),
+            role: token.role,
+            sites: token.sites.clone(),
+            issued_at: 0,
+        };
         if let Ok(mut cache) = self.cache.lock() {
             cache.insert(hash, (p.clone(), Instant::now()));
         }

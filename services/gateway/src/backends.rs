@@ -1,16 +1,16 @@
 //! Connections to the backends and the health watch that mirrors each
 //! backend's health into the gateway's own health service.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use tonic::transport::{Channel, Endpoint};
-use tonic_health::pb::health_client::HealthClient;
-use tonic_health::pb::health_check_response::ServingStatus as PbStatus;
-use tonic_health::pb::HealthCheckRequest;
-use tonic_health::server::HealthReporter;
 use tonic_health::ServingStatus;
+use tonic_health::pb::HealthCheckRequest;
+use tonic_health::pb::health_check_response::ServingStatus as PbStatus;
+use tonic_health::pb::health_client::HealthClient;
+use tonic_health::server::HealthReporter;
 
 use sim_kit::server::LocalService;
 

@@ -96,7 +96,10 @@ pub async fn build_with(
         .max_decoding_message_size(config.server.max_message_bytes);
     let server = server
         .add_service(admin)
-        .add_unreported_service(proxy::Proxy::<proxy::MapStore>::new(Upstream::new(&b.map_store, local.map_store.as_ref()), auth.clone()))
+        .add_unreported_service(proxy::Proxy::<proxy::MapStore>::new(
+            Upstream::new(&b.map_store, local.map_store.as_ref()),
+            auth.clone(),
+        ))
         .add_unreported_service(proxy::Proxy::<proxy::Localization>::new(
             Upstream::new(&b.localization, local.localization.as_ref()),
             auth.clone(),
@@ -105,7 +108,10 @@ pub async fn build_with(
             Upstream::new(&b.segmentation, local.segmentation.as_ref()),
             auth.clone(),
         ))
-        .add_unreported_service(proxy::Proxy::<proxy::Session>::new(Upstream::new(&b.session, local.session.as_ref()), auth));
+        .add_unreported_service(proxy::Proxy::<proxy::Session>::new(
+            Upstream::new(&b.session, local.session.as_ref()),
+            auth,
+        ));
     b.spawn_health_watch(server.health_reporter());
     Ok(server)
 }

@@ -16,9 +16,9 @@ use std::task::{Context, Poll};
 
 use http::{Request, Response};
 use sim_kit::principal::{PRINCIPAL_HEADER, SIGNATURE_HEADER};
+use tonic::Status;
 use tonic::body::Body;
 use tonic::server::NamedService;
-use tonic::Status;
 use tower::{Service, ServiceExt};
 
 use crate::auth::Authenticator;

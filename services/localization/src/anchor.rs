@@ -28,7 +28,10 @@ pub struct BuiltAnchor {
 
 /// The vocabulary-free global descriptor used for retrieval (same encoder for
 /// anchors and queries, so ranking is honest: no ground truth involved).
-pub fn global_descriptor(f: &sim_features::Descriptors, kind: sim_features::FeatureKind) -> Result<GlobalDescriptor, Error> {
+pub fn global_descriptor(
+    f: &sim_features::Descriptors,
+    kind: sim_features::FeatureKind,
+) -> Result<GlobalDescriptor, Error> {
     HashedBow::new(kind).encode(f).map_err(|e| Error::feature("global descriptor", e))
 }
 
@@ -40,7 +43,13 @@ pub fn stored_global(data: Vec<f32>, kind: sim_features::FeatureKind) -> GlobalD
 
 /// Keeps the features listed in `keep` with their points; FAILED_PRECONDITION
 /// when fewer than [`MIN_ANCHOR_POINTS`] survive.
-pub fn finish(features: &Features, keep: &[usize], points: Vec<[f32; 3]>, size: (u32, u32), how: &str) -> Result<BuiltAnchor, Error> {
+pub fn finish(
+    features: &Features,
+    keep: &[usize],
+    points: Vec<[f32; 3]>,
+    size: (u32, u32),
+    how: &str,
+) -> Result<BuiltAnchor, Error> {
     if keep.len() < MIN_ANCHOR_POINTS {
         return Err(Error::Precondition(format!(
             "anchor: only {} of {} keypoints got a 3D point from {how}, need at least {MIN_ANCHOR_POINTS}",
@@ -66,7 +75,9 @@ pub fn depth_metres(field: &str, d: &pb::DepthImage, size: (u32, u32), max_pixel
     let n = size.0 as usize * size.1 as usize;
     let le16 = |b: &[u8]| b.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect::<Vec<u16>>();
     let units = d.units_per_metre;
-    let scale = |v: Vec<u16>| -> Vec<f32> { v.into_iter().map(|u| if u == 0 { 0.0 } else { (f64::from(u) / units) as f32 }).collect() };
+    let scale = |v: Vec<u16>| -> Vec<f32> {
+        v.into_iter().map(|u| if u == 0 { 0.0 } else { (f64::from(u) / units) as f32 }).collect()
+    };
     let out: Vec<f32> = match pb::DepthEncoding::try_from(d.encoding) {
         Ok(pb::DepthEncoding::RawU16Le) => scale(le16(&d.data)),
         Ok(pb::DepthEncoding::RawF32Le) => d
@@ -78,10 +89,15 @@ pub fn depth_metres(field: &str, d: &pb::DepthImage, size: (u32, u32), max_pixel
         Ok(pb::DepthEncoding::Png16) => {
             let (fmt, w, h) = sim_features::probe(&d.data).map_err(|e| Error::decode(&format!("{field}.data"), e))?;
             if u64::from(w) * u64::from(h) > max_pixels {
-                return Err(Error::TooLarge(format!("{field}: depth {w}x{h} exceeds the pixel budget of {max_pixels}")));
+                return Err(Error::TooLarge(format!(
+                    "{field}: depth {w}x{h} exceeds the pixel budget of {max_pixels}"
+                )));
             }
             if fmt != sim_features::ImageFormat::Png || (w, h) != size {
-                return Err(Error::invalid(format!("{field}.data: expected a {}x{} PNG, got {fmt:?} {w}x{h}", size.0, size.1)));
+                return Err(Error::invalid(format!(
+                    "{field}.data: expected a {}x{} PNG, got {fmt:?} {w}x{h}",
+                    size.0, size.1
+                )));
             }
             let buf = Vector::<u8>::from_slice(&d.data);
             let m = opencv::imgcodecs::imdecode(&buf, opencv::imgcodecs::IMREAD_ANYDEPTH)
@@ -231,4 +247,3 @@ pub fn select_keyframes(poses: &[Isometry3<f64>], min_t: f64, min_deg: f64) -> V
     }
     kept
 }
-

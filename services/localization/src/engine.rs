@@ -53,13 +53,21 @@ impl Engine {
         for (i, p) in images.iter().enumerate() {
             let field = format!("posed_images.images[{i}]");
             let k = req(p.camera.as_ref(), &format!("{field}.camera"))?;
-            let grey = extract::decode_grey(&format!("{field}.image"), req(p.image.as_ref(), &format!("{field}.image"))?, self.max_pixels)?;
+            let grey = extract::decode_grey(
+                &format!("{field}.image"),
+                req(p.image.as_ref(), &format!("{field}.image"))?,
+                self.max_pixels,
+            )?;
             extract::check_size(&format!("{field}.image"), &grey, k)?;
             if i == 0 {
                 size = extract::mat_size(&grey);
             }
             let pose = convert::rigid(&format!("{field}.pose"), p.pose.as_ref())?;
-            views.push(PosedFeatures { features: ex.extract(&grey)?, camera: extract::camera(k), map_from_camera: pose.iso });
+            views.push(PosedFeatures {
+                features: ex.extract(&grey)?,
+                camera: extract::camera(k),
+                map_from_camera: pose.iso,
+            });
         }
         let (keep, pts) = anchor::triangulated_points(&views)?;
         anchor::finish(&views[0].features, &keep, pts, size, "triangulation of the posed images")
@@ -135,13 +143,13 @@ pub struct Recomputed {
 pub fn recompute(a: &pb::Alignment, poses: &HashMap<String, Isometry3<f64>>) -> Result<Option<Recomputed>, Error> {
     let Some(local) = a.query_local_pose.as_ref() else { return Ok(None) };
     let local = convert::rigid("alignment.query_local_pose", Some(local))?;
-    let best = a
-        .observations
-        .iter()
-        .filter(|o| poses.contains_key(&o.anchor))
-        .max_by_key(|o| o.inlier_count);
+    let best = a.observations.iter().filter(|o| poses.contains_key(&o.anchor)).max_by_key(|o| o.inlier_count);
     let Some(o) = best else { return Ok(None) };
     let q_in_a = convert::rigid("alignment.observations.query_in_anchor", o.query_in_anchor.as_ref())?;
     let map_from_query = poses[&o.anchor] * q_in_a.iso;
-    Ok(Some(Recomputed { map_from_local: alignment(&map_from_query, &local.iso), map_from_query, anchor: o.anchor.clone() }))
+    Ok(Some(Recomputed {
+        map_from_local: alignment(&map_from_query, &local.iso),
+        map_from_query,
+        anchor: o.anchor.clone(),
+    }))
 }

@@ -45,7 +45,9 @@ impl Error {
     /// Maps a feature extraction / matching failure.
     pub fn feature(context: &str, e: FeatureError) -> Error {
         match e {
-            FeatureError::InvalidImage(_) | FeatureError::InvalidArgument(_) => Error::invalid(format!("{context}: {e}")),
+            FeatureError::InvalidImage(_) | FeatureError::InvalidArgument(_) => {
+                Error::invalid(format!("{context}: {e}"))
+            }
             _ => Error::Internal(format!("{context}: {e}")),
         }
     }

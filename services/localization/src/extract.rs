@@ -37,7 +37,8 @@ impl ModelPaths {
     /// project-local copy under `.local/ort` if present.
     pub fn new(models_dir: impl Into<PathBuf>) -> Self {
         let ort_dylib = std::env::var_os(sim_kit::env::ORT_DYLIB_PATH).map(PathBuf::from).or_else(|| {
-            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1");
+            let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1");
             p.is_file().then_some(p)
         });
         Self { models_dir: models_dir.into(), ort_dylib }
@@ -117,7 +118,9 @@ impl Extractors {
         }
         let cfg = XFeatConfig { dylib_path: self.paths.ort_dylib.clone(), ..Default::default() };
         let x = XFeatExtractor::new(&model, cfg).map_err(|e| {
-            Error::Precondition(format!("feature_type XFEAT: cannot load the model with ONNX Runtime (set ORT_DYLIB_PATH): {e}"))
+            Error::Precondition(format!(
+                "feature_type XFEAT: cannot load the model with ONNX Runtime (set ORT_DYLIB_PATH): {e}"
+            ))
         })?;
         let x = Arc::new(x);
         *slot = Some(x.clone());

@@ -89,7 +89,10 @@ impl Default for Config {
 
 /// Builds the localization server.
 pub fn build(config: &Config, verifier: Verifier) -> SimServer {
-    let engine = engine::Engine::new(extract::Extractors::new(extract::ModelPaths::new(models_dir(config))), config.max_image_pixels);
+    let engine = engine::Engine::new(
+        extract::Extractors::new(extract::ModelPaths::new(models_dir(config))),
+        config.max_image_pixels,
+    );
     let store = store::MapStore::new(&config.map_store_url);
     let svc = service::Localization::new(verifier, config.server.max_message_bytes, Arc::new(engine), Arc::new(store))
         .with_sessions(sessions::Sessions::new(&config.session_url));

@@ -64,8 +64,13 @@ pub fn views(
         let m = render_face(&face, &px, &pano)?;
         let f = ex.extract(&m)?;
         let bearings = f.keypoints.iter().map(|k| bearing(&face.camera, k.x, k.y)).collect();
-        let rig_from_camera = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&face.rotation));
-        out.push(QueryView { features: f, bearings, camera: Camera::pinhole(rig_from_camera, face.camera.fx, face.camera.fy) });
+        let rig_from_camera =
+            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&face.rotation));
+        out.push(QueryView {
+            features: f,
+            bearings,
+            camera: Camera::pinhole(rig_from_camera, face.camera.fx, face.camera.fy),
+        });
     }
     Ok((out, pano))
 }

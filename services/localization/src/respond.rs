@@ -28,9 +28,18 @@ pub struct QueryContext {
 
 /// The response of a solve; stores the alignment when `ctx.device_id` is set
 /// and the query was localized with a local pose (see the crate docs).
-pub async fn respond(store: &MapStore, auth: &Auth, sol: &Solution, ctx: &QueryContext) -> Result<pb::LocalizeResponse, Error> {
+pub async fn respond(
+    store: &MapStore,
+    auth: &Auth,
+    sol: &Solution,
+    ctx: &QueryContext,
+) -> Result<pb::LocalizeResponse, Error> {
     let mut out = pb::LocalizeResponse {
-        verdict: (if sol.localized() { pb::LocalizationVerdict::Localized } else { pb::LocalizationVerdict::NotLocalized }) as i32,
+        verdict: (if sol.localized() {
+            pb::LocalizationVerdict::Localized
+        } else {
+            pb::LocalizationVerdict::NotLocalized
+        }) as i32,
         failure: sol.failure.map_or(pb::LocalizationFailure::Unspecified, |f| f) as i32,
         message: sol.message.clone(),
         anchors_used: sol.used.iter().map(|(a, _)| a.name.clone()).collect(),
@@ -58,7 +67,11 @@ pub async fn respond(store: &MapStore, auth: &Auth, sol: &Solution, ctx: &QueryC
         .iter()
         .map(|(a, n)| pb::AnchorObservation {
             anchor: a.name.clone(),
-            query_in_anchor: Some(rigid_to_pb(&q_frame, &a.ref_frame, &query_in_anchor(&a.map_from_ref, &map_from_query))),
+            query_in_anchor: Some(rigid_to_pb(
+                &q_frame,
+                &a.ref_frame,
+                &query_in_anchor(&a.map_from_ref, &map_from_query),
+            )),
             inlier_count: *n as i32,
         })
         .collect();

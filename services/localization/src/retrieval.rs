@@ -72,10 +72,19 @@ impl Retriever {
     }
 
     /// The `k` best anchors for a query descriptor set, best first, as indices into `anchors`.
-    pub fn rank(&self, query: &Descriptors, kind: sim_features::FeatureKind, anchors: &[Arc<CandidateAnchor>], k: usize) -> Result<Vec<usize>, Error> {
+    pub fn rank(
+        &self,
+        query: &Descriptors,
+        kind: sim_features::FeatureKind,
+        anchors: &[Arc<CandidateAnchor>],
+        k: usize,
+    ) -> Result<Vec<usize>, Error> {
         let (g, globals): (GlobalDescriptor, Vec<(usize, GlobalDescriptor)>) = match &self.vocab {
             Some((v, id)) => (encode(v, *id, query)?, self.globals.iter().cloned().enumerate().collect()),
-            None => (global_descriptor(query, kind)?, anchors.iter().enumerate().map(|(i, a)| (i, a.global.clone())).collect()),
+            None => (
+                global_descriptor(query, kind)?,
+                anchors.iter().enumerate().map(|(i, a)| (i, a.global.clone())).collect(),
+            ),
         };
         Ok(Retrieval::rank(&g, &globals, k).into_iter().map(|(i, _)| i).collect())
     }
@@ -101,10 +110,18 @@ pub fn train_vocabulary(anchors: &[Arc<CandidateAnchor>]) -> Result<Option<Vocab
         return Ok(None);
     }
     let kind = sorted[0].features.kind;
-    let sets: Vec<&Descriptors> = sorted.iter().filter(|a| a.features.kind == kind).map(|a| &a.features.descriptors).collect();
+    let sets: Vec<&Descriptors> =
+        sorted.iter().filter(|a| a.features.kind == kind).map(|a| &a.features.descriptors).collect();
     let t = std::time::Instant::now();
-    let v = Vocabulary::train(kind, &sets, k, KMEANS_ITERATIONS, KMEANS_SEED).map_err(|e| Error::feature("vocabulary", e))?;
-    tracing::info!(anchors = sets.len(), descriptors = total, k, ms = t.elapsed().as_secs_f64() * 1e3, "trained retrieval vocabulary");
+    let v = Vocabulary::train(kind, &sets, k, KMEANS_ITERATIONS, KMEANS_SEED)
+        .map_err(|e| Error::feature("vocabulary", e))?;
+    tracing::info!(
+        anchors = sets.len(),
+        descriptors = total,
+        k,
+        ms = t.elapsed().as_secs_f64() * 1e3,
+        "trained retrieval vocabulary"
+    );
     Ok(Some(v))
 }
 
@@ -138,7 +155,14 @@ impl Indexes {
         let stale = idx.as_ref().is_none_or(|i| anchors.len() as f64 > i.trained_on as f64 * RETRAIN_GROWTH);
         if stale {
             match train_vocabulary(anchors)? {
-                Some(v) => *idx = Some(MapIndex { id: v.id(), vocab: Arc::new(v), trained_on: anchors.len(), vlads: HashMap::new() }),
+                Some(v) => {
+                    *idx = Some(MapIndex {
+                        id: v.id(),
+                        vocab: Arc::new(v),
+                        trained_on: anchors.len(),
+                        vlads: HashMap::new(),
+                    })
+                }
                 None if idx.is_none() => return Ok(Retriever::hashed()),
                 None => {}
             }
@@ -159,7 +183,8 @@ impl Indexes {
         }
         // Forget VLADs of anchors no longer listed (deleted or older versions).
         if i.vlads.len() > 2 * anchors.len() + 16 {
-            let live: std::collections::HashSet<(String, i64)> = anchors.iter().map(|a| (a.name.clone(), a.version)).collect();
+            let live: std::collections::HashSet<(String, i64)> =
+                anchors.iter().map(|a| (a.name.clone(), a.version)).collect();
             i.vlads.retain(|k, _| live.contains(k));
         }
         Ok(Retriever::vlad(i.vocab.clone(), globals))

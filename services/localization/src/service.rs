@@ -18,8 +18,8 @@ use crate::engine::Engine;
 use crate::extract::resolve_feature_type;
 use crate::respond::{QueryContext, respond};
 use crate::retrieval::Indexes;
-use crate::solve::{CandidateAnchor, QueryView, Solution, SolveOptions, solve_with};
 use crate::sessions::{Sessions, superseded_by};
+use crate::solve::{CandidateAnchor, QueryView, Solution, SolveOptions, solve_with};
 use crate::store::{Auth, MapStore};
 use crate::{panorama, update, validate};
 
@@ -38,12 +38,19 @@ pub struct Localization {
 }
 
 /// Runs CPU-heavy vision work off the async runtime.
-pub(crate) async fn blocking<T: Send + 'static>(f: impl FnOnce() -> Result<T, Error> + Send + 'static) -> Result<T, Error> {
+pub(crate) async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, Error> + Send + 'static,
+) -> Result<T, Error> {
     tokio::task::spawn_blocking(f).await.map_err(|e| Error::Internal(format!("worker: {e}")))?
 }
 
 /// The stored form of a built anchor.
-fn anchor_record(b: &BuiltAnchor, ft: pb::FeatureType, pose: Option<pb::RigidTransform>, camera: Option<pb::PinholeIntrinsics>) -> pb::Anchor {
+fn anchor_record(
+    b: &BuiltAnchor,
+    ft: pb::FeatureType,
+    pose: Option<pb::RigidTransform>,
+    camera: Option<pb::PinholeIntrinsics>,
+) -> pb::Anchor {
     let enc = if b.features.kind.is_binary() { DescriptorEncoding::Binary } else { DescriptorEncoding::I8 };
     pb::Anchor {
         reference_pose: pose,
@@ -87,12 +94,33 @@ impl Localization {
             Ok((sol, t_index, t.elapsed().as_secs_f64() * 1e3 - t_index))
         })
         .await?;
-        tracing::debug!(map, views_ms = t_views, list_ms = t_list, index_ms = t_index, solve_ms = t_solve, inliers = sol.inliers, anchors = sol.anchors_matched, "localization stages");
+        tracing::debug!(
+            map,
+            views_ms = t_views,
+            list_ms = t_list,
+            index_ms = t_index,
+            solve_ms = t_solve,
+            inliers = sol.inliers,
+            anchors = sol.anchors_matched,
+            "localization stages"
+        );
         Ok(sol)
     }
 
-    async fn store_anchor(&self, auth: &Auth, parent: &str, id: &str, rid: &str, rec: pb::Anchor) -> Result<pb::Anchor, Error> {
-        let req = pb::CreateAnchorRecordRequest { parent: parent.into(), anchor: Some(rec), anchor_id: id.into(), request_id: rid.into() };
+    async fn store_anchor(
+        &self,
+        auth: &Auth,
+        parent: &str,
+        id: &str,
+        rid: &str,
+        rec: pb::Anchor,
+    ) -> Result<pb::Anchor, Error> {
+        let req = pb::CreateAnchorRecordRequest {
+            parent: parent.into(),
+            anchor: Some(rec),
+            anchor_id: id.into(),
+            request_id: rid.into(),
+        };
         self.store.create_anchor(auth, req).await
     }
 }
@@ -110,7 +138,9 @@ impl LocalizationService for Localization {
         let engine = self.engine.clone();
         let source = r.source.clone();
         let (built, pose, camera) = blocking(move || match source {
-            Some(pb::create_anchor_request::Source::Rgbd(v)) => Ok((engine.rgbd_anchor(ft, &v)?, v.reference_pose, v.camera)),
+            Some(pb::create_anchor_request::Source::Rgbd(v)) => {
+                Ok((engine.rgbd_anchor(ft, &v)?, v.reference_pose, v.camera))
+            }
             Some(pb::create_anchor_request::Source::PosedImages(p)) => {
                 let (pose, camera) = (p.images[0].pose.clone(), p.images[0].camera.clone());
                 Ok((engine.posed_anchor(ft, &p.images)?, pose, camera))
@@ -137,7 +167,9 @@ impl LocalizationService for Localization {
             .frames
             .iter()
             .enumerate()
-            .map(|(i, f)| convert::rigid(&format!("frames[{i}].reference_pose"), f.reference_pose.as_ref()).map(|x| x.iso))
+            .map(|(i, f)| {
+                convert::rigid(&format!("frames[{i}].reference_pose"), f.reference_pose.as_ref()).map(|x| x.iso)
+            })
             .collect::<Result<_, _>>()
             .map_err(Error::from)?;
         let kept = select_keyframes(&poses, r.min_translation_m, r.min_rotation_deg);
@@ -177,7 +209,8 @@ impl LocalizationService for Localization {
         let local = convert::rigid("local_pose", r.local_pose.as_ref()).map_err(Error::from)?;
         let (engine, img, k) = (self.engine.clone(), r.image.clone(), r.camera.clone());
         let t0 = std::time::Instant::now();
-        let view = blocking(move || engine.pinhole_view(ft, "query", img.as_ref(), k.as_ref(), Isometry3::identity())).await?;
+        let view =
+            blocking(move || engine.pinhole_view(ft, "query", img.as_ref(), k.as_ref(), Isometry3::identity())).await?;
         let t1 = t0.elapsed().as_secs_f64() * 1e3;
         let anchors = self.store.candidates(&auth, &r.map, ft, r.position_hint.as_ref()).await?;
         let t2 = t0.elapsed().as_secs_f64() * 1e3 - t1;
@@ -195,7 +228,10 @@ impl LocalizationService for Localization {
     }
 
     #[tracing::instrument(name = "localization.msl.localize_rig", skip_all)]
-    async fn localize_rig(&self, req: Request<pb::LocalizeRigRequest>) -> Result<Response<pb::LocalizeResponse>, Status> {
+    async fn localize_rig(
+        &self,
+        req: Request<pb::LocalizeRigRequest>,
+    ) -> Result<Response<pb::LocalizeResponse>, Status> {
         let p = self.verifier.principal(&req)?;
         let site = validate::localize_rig(req.get_ref(), self.max_bytes)?;
         p.require_site(&site)?;
@@ -210,20 +246,29 @@ impl LocalizationService for Localization {
             .collect::<Result<_, _>>()
             .map_err(Error::from)?;
         if let Some(bad) = locals.iter().position(|l| l.to_frame != locals[0].to_frame) {
-            return Err(Error::invalid(format!("images[{bad}].local_pose.to_frame: every camera must pose into the same device map {:?}", locals[0].to_frame)).into());
+            return Err(Error::invalid(format!(
+                "images[{bad}].local_pose.to_frame: every camera must pose into the same device map {:?}",
+                locals[0].to_frame
+            ))
+            .into());
         }
-        let (engine, images, rigs) = (self.engine.clone(), r.images.clone(), locals.iter().map(|l| l.iso).collect::<Vec<_>>());
+        let (engine, images, rigs) =
+            (self.engine.clone(), r.images.clone(), locals.iter().map(|l| l.iso).collect::<Vec<_>>());
         let views = blocking(move || {
             images
                 .iter()
                 .zip(rigs)
                 .enumerate()
-                .map(|(i, (im, rig))| engine.pinhole_view(ft, &format!("images[{i}]"), im.image.as_ref(), im.camera.as_ref(), rig))
+                .map(|(i, (im, rig))| {
+                    engine.pinhole_view(ft, &format!("images[{i}]"), im.image.as_ref(), im.camera.as_ref(), rig)
+                })
                 .collect::<Result<Vec<_>, _>>()
         })
         .await?;
         let anchors = self.store.candidates(&auth, &r.map, ft, r.position_hint.as_ref()).await?;
-        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN)).await?;
+        let sol = self
+            .retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN))
+            .await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,
@@ -246,11 +291,15 @@ impl LocalizationService for Localization {
         let auth = Auth::from_metadata(req.metadata());
         let r = req.into_inner();
         let ft = resolve_feature_type(r.feature_type);
-        let local = r.local_pose.as_ref().map(|l| convert::rigid("local_pose", Some(l))).transpose().map_err(Error::from)?;
-        let (engine, img, faces, size) = (self.engine.clone(), r.image.clone().unwrap_or_default(), r.cubemap_faces, r.face_size);
+        let local =
+            r.local_pose.as_ref().map(|l| convert::rigid("local_pose", Some(l))).transpose().map_err(Error::from)?;
+        let (engine, img, faces, size) =
+            (self.engine.clone(), r.image.clone().unwrap_or_default(), r.cubemap_faces, r.face_size);
         let (views, pano) = blocking(move || panorama::views(&engine, ft, &img, faces, size)).await?;
         let anchors = self.store.candidates(&auth, &r.map, ft, None).await?;
-        let sol = self.retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN)).await?;
+        let sol = self
+            .retrieve_and_solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN))
+            .await?;
         let ctx = QueryContext {
             map: r.map.clone(),
             site,

@@ -38,12 +38,19 @@ impl Sessions {
 
     /// Publishes the change to the site's live sessions; returns how many
     /// sessions it reached (`None` if disabled or the call failed).
-    pub async fn notify(&self, auth: &Auth, site: &str, panoramas: Vec<String>, superseded: Vec<pb::AlignmentSuperseded>) -> Option<i32> {
+    pub async fn notify(
+        &self,
+        auth: &Auth,
+        site: &str,
+        panoramas: Vec<String>,
+        superseded: Vec<pb::AlignmentSuperseded>,
+    ) -> Option<i32> {
         let client = self.client.clone()?;
         if panoramas.is_empty() && superseded.is_empty() {
             return Some(0);
         }
-        let req = pb::NotifySiteChangeRequest { site: format!("sites/{site}"), panoramas, superseded_alignments: superseded };
+        let req =
+            pb::NotifySiteChangeRequest { site: format!("sites/{site}"), panoramas, superseded_alignments: superseded };
         let mut client = client;
         match client.notify_site_change(auth.wrap(req)).await {
             Ok(r) => {
@@ -69,7 +76,10 @@ pub fn superseded_by(recomputed: &[pb::Alignment]) -> Vec<pb::AlignmentSupersede
         let (base, rev) = revision(id);
         for r in 0..rev {
             let old = if r == 0 { base.to_string() } else { format!("{base}-lc{r}") };
-            out.push(pb::AlignmentSuperseded { old_alignment: format!("{parent}/{old}"), new_alignment: a.name.clone() });
+            out.push(pb::AlignmentSuperseded {
+                old_alignment: format!("{parent}/{old}"),
+                new_alignment: a.name.clone(),
+            });
         }
     }
     out

@@ -111,7 +111,16 @@ pub struct Solution {
 
 impl Solution {
     fn failed(failure: Failure, message: String, matches: usize) -> Self {
-        Self { failure: Some(failure), message, rig_from_map: None, used: vec![], matches, inliers: 0, rms_px: 0.0, anchors_matched: 0 }
+        Self {
+            failure: Some(failure),
+            message,
+            rig_from_map: None,
+            used: vec![],
+            matches,
+            inliers: 0,
+            rms_px: 0.0,
+            anchors_matched: 0,
+        }
     }
 
     pub fn localized(&self) -> bool {
@@ -129,9 +138,18 @@ pub fn solve(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], opts: &Solve
 /// `opts.max_anchors` best anchors by `retriever` are matched (ratio + mutual
 /// check), one more per view and round, and all views' matches so far are
 /// solved jointly each round until the pose is confident (module doc).
-pub fn solve_with(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], retriever: &Retriever, opts: &SolveOptions) -> Result<Solution, Error> {
+pub fn solve_with(
+    views: &[QueryView],
+    anchors: &[Arc<CandidateAnchor>],
+    retriever: &Retriever,
+    opts: &SolveOptions,
+) -> Result<Solution, Error> {
     if anchors.is_empty() {
-        return Ok(Solution::failed(Failure::NoCandidateAnchors, "the map has no anchors of this feature type (near the position hint)".into(), 0));
+        return Ok(Solution::failed(
+            Failure::NoCandidateAnchors,
+            "the map has no anchors of this feature type (near the position hint)".into(),
+            0,
+        ));
     }
     let mut ranked: Vec<Vec<usize>> = Vec::with_capacity(views.len());
     for v in views {
@@ -143,7 +161,11 @@ pub fn solve_with(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], retriev
     }
     let rounds = ranked.iter().map(Vec::len).max().unwrap_or(0);
     if rounds == 0 {
-        return Ok(Solution::failed(Failure::NoCandidateAnchors, "no anchor is comparable with the query features".into(), 0));
+        return Ok(Solution::failed(
+            Failure::NoCandidateAnchors,
+            "no anchor is comparable with the query features".into(),
+            0,
+        ));
     }
     let mut m = Matches::default();
     let mut sol = None;
@@ -179,7 +201,8 @@ impl Matches {
     /// Matches view `ci` against anchor `ai`; an anchor with incompatible
     /// descriptors (another feature type) is skipped.
     fn add(&mut self, ci: usize, v: &QueryView, ai: usize, a: &CandidateAnchor) {
-        let Ok(ms) = match_descriptors(&v.features.descriptors, &a.features.descriptors, &MatchOptions::default()) else {
+        let Ok(ms) = match_descriptors(&v.features.descriptors, &a.features.descriptors, &MatchOptions::default())
+        else {
             return;
         };
         self.anchors_matched += 1;
@@ -193,16 +216,27 @@ impl Matches {
 }
 
 /// Robust pose over the matches gathered so far, graded by `opts`.
-fn solve_matches(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], m: &Matches, opts: &SolveOptions) -> Result<Solution, Error> {
+fn solve_matches(
+    views: &[QueryView],
+    anchors: &[Arc<CandidateAnchor>],
+    m: &Matches,
+    opts: &SolveOptions,
+) -> Result<Solution, Error> {
     let (obs, obs_anchor) = (&m.obs, &m.obs_anchor);
     let n = obs.len();
     if n < opts.min_matches {
-        let mut s = Solution::failed(Failure::TooFewMatches, format!("{n} matches, need at least {}", opts.min_matches), n);
+        let mut s =
+            Solution::failed(Failure::TooFewMatches, format!("{n} matches, need at least {}", opts.min_matches), n);
         s.anchors_matched = m.anchors_matched;
         return Ok(s);
     }
     let cameras: Vec<Camera> = views.iter().map(|v| v.camera).collect();
-    let ransac = RansacOptions { threshold: opts.threshold_px, min_inliers: opts.min_inliers, max_iterations: 2000, ..Default::default() };
+    let ransac = RansacOptions {
+        threshold: opts.threshold_px,
+        min_inliers: opts.min_inliers,
+        max_iterations: 2000,
+        ..Default::default()
+    };
     let est = match estimate_pose(&cameras, obs, &ransac) {
         Ok(e) => e,
         Err(e) => {
@@ -228,13 +262,33 @@ fn solve_matches(views: &[QueryView], anchors: &[Arc<CandidateAnchor>], m: &Matc
     used.sort_by_key(|u| std::cmp::Reverse(u.1));
     let ratio = est.num_inliers as f64 / n as f64;
     let (failure, message) = if est.num_inliers < opts.min_inliers || ratio < opts.min_inlier_ratio {
-        (Some(Failure::TooFewInliers), format!("{} inliers of {n} matches (ratio {ratio:.2}); need {} and ratio {:.2}", est.num_inliers, opts.min_inliers, opts.min_inlier_ratio))
+        (
+            Some(Failure::TooFewInliers),
+            format!(
+                "{} inliers of {n} matches (ratio {ratio:.2}); need {} and ratio {:.2}",
+                est.num_inliers, opts.min_inliers, opts.min_inlier_ratio
+            ),
+        )
     } else if est.degenerate {
-        (Some(Failure::DegenerateGeometry), format!("{} inliers but their geometry is weak (nearly collinear points)", est.num_inliers))
+        (
+            Some(Failure::DegenerateGeometry),
+            format!("{} inliers but their geometry is weak (nearly collinear points)", est.num_inliers),
+        )
     } else if !(est.rms_error <= opts.max_rms_px) {
-        (Some(Failure::HighReprojectionError), format!("inlier RMS {:.2} px exceeds {:.2} px", est.rms_error, opts.max_rms_px))
+        (
+            Some(Failure::HighReprojectionError),
+            format!("inlier RMS {:.2} px exceeds {:.2} px", est.rms_error, opts.max_rms_px),
+        )
     } else {
-        (None, format!("localized: {} inliers of {n} matches, RMS {:.2} px, {} anchors", est.num_inliers, est.rms_error, used.len()))
+        (
+            None,
+            format!(
+                "localized: {} inliers of {n} matches, RMS {:.2} px, {} anchors",
+                est.num_inliers,
+                est.rms_error,
+                used.len()
+            ),
+        )
     };
     Ok(Solution {
         failure,

@@ -27,10 +27,7 @@ pub struct Auth(Vec<(&'static str, AsciiMetadataValue)>);
 impl Auth {
     pub fn from_metadata(m: &MetadataMap) -> Self {
         Self(
-            [PRINCIPAL_HEADER, SIGNATURE_HEADER]
-                .into_iter()
-                .filter_map(|h| m.get(h).map(|v| (h, v.clone())))
-                .collect(),
+            [PRINCIPAL_HEADER, SIGNATURE_HEADER].into_iter().filter_map(|h| m.get(h).map(|v| (h, v.clone()))).collect(),
         )
     }
 

@@ -42,7 +42,13 @@ pub fn create_anchor(r: &pb::CreateAnchorRequest, max_bytes: usize) -> Result<St
     feature_type("feature_type", r.feature_type)?;
     match &r.source {
         Some(pb::create_anchor_request::Source::Rgbd(v)) => {
-            view("rgbd", v.image.as_ref(), v.camera.as_ref(), Some(("reference_pose", v.reference_pose.as_ref())), max_bytes)?;
+            view(
+                "rgbd",
+                v.image.as_ref(),
+                v.camera.as_ref(),
+                Some(("reference_pose", v.reference_pose.as_ref())),
+                max_bytes,
+            )?;
             let d = v.depth.as_ref().ok_or(ConvertError::Missing { field: "rgbd.depth".into() })?;
             depth("rgbd.depth", d)?;
         }
@@ -55,7 +61,13 @@ pub fn create_anchor(r: &pb::CreateAnchorRequest, max_bytes: usize) -> Result<St
                 .into());
             }
             for (i, img) in p.images.iter().enumerate() {
-                view(&format!("posed_images.images[{i}]"), img.image.as_ref(), img.camera.as_ref(), Some(("pose", img.pose.as_ref())), max_bytes)?;
+                view(
+                    &format!("posed_images.images[{i}]"),
+                    img.image.as_ref(),
+                    img.camera.as_ref(),
+                    Some(("pose", img.pose.as_ref())),
+                    max_bytes,
+                )?;
             }
         }
         None => return Err(InvalidRequest::Other("source: give rgbd or posed_images".into()).into()),
@@ -110,7 +122,13 @@ pub fn batch_create_anchors(r: &pb::BatchCreateAnchorsRequest, max_bytes: usize)
     }
     for (i, f) in r.frames.iter().enumerate() {
         let field = format!("frames[{i}]");
-        view(&field, f.image.as_ref(), f.camera.as_ref(), Some(("reference_pose", f.reference_pose.as_ref())), max_bytes)?;
+        view(
+            &field,
+            f.image.as_ref(),
+            f.camera.as_ref(),
+            Some(("reference_pose", f.reference_pose.as_ref())),
+            max_bytes,
+        )?;
         let d = f.depth.as_ref().ok_or(ConvertError::Missing { field: format!("{field}.depth") })?;
         depth(&format!("{field}.depth"), d)?;
     }
@@ -142,10 +160,20 @@ pub fn localize_rig(r: &pb::LocalizeRigRequest, max_bytes: usize) -> Result<Stri
     let (site, _) = map_name("map", &r.map)?;
     feature_type("feature_type", r.feature_type)?;
     if r.images.len() < 2 {
-        return Err(InvalidRequest::Other(format!("images: a rig query needs at least 2 images, got {}", r.images.len())).into());
+        return Err(InvalidRequest::Other(format!(
+            "images: a rig query needs at least 2 images, got {}",
+            r.images.len()
+        ))
+        .into());
     }
     for (i, img) in r.images.iter().enumerate() {
-        view(&format!("images[{i}]"), img.image.as_ref(), img.camera.as_ref(), Some(("local_pose", img.local_pose.as_ref())), max_bytes)?;
+        view(
+            &format!("images[{i}]"),
+            img.image.as_ref(),
+            img.camera.as_ref(),
+            Some(("local_pose", img.local_pose.as_ref())),
+            max_bytes,
+        )?;
     }
     hint(r.position_hint.as_ref())?;
     Ok(site)
@@ -178,7 +206,9 @@ pub fn update_reference_poses(r: &pb::UpdateReferencePosesRequest) -> Result<Str
     for (i, u) in r.updates.iter().enumerate() {
         let ids = names::parse("updates.anchor", &u.anchor, &["sites", "maps", "anchors"], false)?;
         if ids[0] != site || ids[1] != map {
-            return Err(InvalidRequest::Other(format!("updates[{i}].anchor: {} is not in map {}", u.anchor, r.map)).into());
+            return Err(
+                InvalidRequest::Other(format!("updates[{i}].anchor: {} is not in map {}", u.anchor, r.map)).into()
+            );
         }
         convert::rigid(&format!("updates[{i}].reference_pose"), u.reference_pose.as_ref())?;
     }

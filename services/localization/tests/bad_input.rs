@@ -65,7 +65,11 @@ fn nan_pose_is_rejected_by_validation() {
     let (cam, _) = small();
     let mut v = rgbd_view(&cam, &orbit()[0], 1);
     v.reference_pose.as_mut().unwrap().translation.as_mut().unwrap().x = f64::NAN;
-    let r = pb::CreateAnchorRequest { parent: "sites/s/maps/m".into(), source: Some(pb::create_anchor_request::Source::Rgbd(v)), ..Default::default() };
+    let r = pb::CreateAnchorRequest {
+        parent: "sites/s/maps/m".into(),
+        source: Some(pb::create_anchor_request::Source::Rgbd(v)),
+        ..Default::default()
+    };
     let (c, m) = code(validate::create_anchor(&r, 64 << 20).unwrap_err());
     assert_eq!(c, Code::InvalidArgument);
     assert!(m.contains("finite"), "{m}");
@@ -79,7 +83,8 @@ fn image_over_the_pixel_budget_is_resource_exhausted() {
     data.extend_from_slice(&100_000u32.to_be_bytes());
     data.extend_from_slice(&[8, 0, 0, 0, 0, 0, 0, 0, 0]);
     let img = pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data };
-    let k = pb::PinholeIntrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0, width: 640, height: 480, distortion: None };
+    let k =
+        pb::PinholeIntrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0, width: 640, height: 480, distortion: None };
     let (c, m) = code(engine().pinhole_view(ORB, "query", Some(&img), Some(&k), Isometry3::identity()).unwrap_err());
     assert_eq!(c, Code::ResourceExhausted, "{m}");
     assert!(m.contains("pixel budget"), "{m}");

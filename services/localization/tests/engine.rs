@@ -27,16 +27,22 @@ fn ssl_rgbd_anchor_localizes_a_nearby_query_within_2cm() {
     let poses = orbit();
     let a = anchor_at(0, &cam);
     let q = render(&cam, &poses[1], 0.0, 99);
-    let view = engine().pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let view = engine()
+        .pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
+        .unwrap();
     let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
     assert!(sol.localized(), "{}", sol.message);
     let est = sol.rig_from_map.unwrap().inverse();
     let (dt, dr) = cm(&est, &poses[1]);
     let fid = fiducial_error_cm(&est, &poses[1]);
-    println!("SSL: {} matches {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial corners {fid:.2} cm", sol.matches, sol.inliers);
+    println!(
+        "SSL: {} matches {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial corners {fid:.2} cm",
+        sol.matches, sol.inliers
+    );
     assert!(dt < 2.0 && dr < 1.0, "{dt} cm {dr} deg");
     // Eq. 4.3 with a device map: the alignment maps the device map onto the reference map.
-    let local = Isometry3::from_parts(Translation3::new(1.0, -2.0, 0.5), UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3));
+    let local =
+        Isometry3::from_parts(Translation3::new(1.0, -2.0, 0.5), UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3));
     let t = alignment(&est, &local);
     assert!(((t * local) * poses[1].inverse()).translation.vector.norm() < 0.02);
 }
@@ -53,7 +59,9 @@ fn posed_images_anchor_triangulates_and_localizes() {
     println!("triangulated anchor: {} points", built.features.points.len());
     let a = CandidateAnchor::from_built("t0", built, poses[0]);
     let q = render(&cam, &poses[1], 0.0, 7);
-    let view = engine().pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let view = engine()
+        .pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
+        .unwrap();
     let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
     assert!(sol.localized(), "{}", sol.message);
     let (dt, dr) = cm(&sol.rig_from_map.unwrap().inverse(), &poses[1]);
@@ -67,7 +75,8 @@ fn rig_of_three_cameras_solves_when_one_sees_nothing_of_the_anchors() {
     let poses = orbit();
     let a = anchor_at(0, &cam);
     // Device map m_q: an arbitrary rigid offset from the reference map.
-    let mq_from_mr = Isometry3::from_parts(Translation3::new(3.0, 1.0, -0.5), UnitQuaternion::from_euler_angles(0.05, -0.1, 0.7));
+    let mq_from_mr =
+        Isometry3::from_parts(Translation3::new(3.0, 1.0, -0.5), UnitQuaternion::from_euler_angles(0.05, -0.1, 0.7));
     let cams = [poses[1], turned(&poses[1], 15.0, 0.0), turned(&poses[1], 100.0, 0.0)];
     let views: Vec<_> = cams
         .iter()
@@ -81,7 +90,11 @@ fn rig_of_three_cameras_solves_when_one_sees_nothing_of_the_anchors() {
     assert!(sol.localized(), "{}", sol.message);
     let (dt, dr) = cm(&sol.rig_from_map.unwrap(), &mq_from_mr);
     let est_q0 = sol.rig_from_map.unwrap().inverse() * (mq_from_mr * cams[0]);
-    println!("rig MSL: {} inliers, alignment err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm", sol.inliers, fiducial_error_cm(&est_q0, &cams[0]));
+    println!(
+        "rig MSL: {} inliers, alignment err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm",
+        sol.inliers,
+        fiducial_error_cm(&est_q0, &cams[0])
+    );
     assert!(dt < 3.0 && dr < 1.0, "{dt} cm {dr} deg");
 }
 
@@ -91,17 +104,23 @@ fn anchors_are_added_only_while_the_pose_is_not_confident() {
     let poses = orbit();
     let anchors = vec![anchor_at(0, &cam), anchor_at(2, &cam), anchor_at(4, &cam)];
     let q = render(&cam, &poses[1], 0.0, 11);
-    let view = engine().pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let view = engine()
+        .pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
+        .unwrap();
     let views = [view];
     let one = solve(&views, &anchors, &SolveOptions::default()).unwrap();
     let all = solve(&views, &anchors, &SolveOptions { confident_inliers: usize::MAX, ..Default::default() }).unwrap();
-    println!("adaptive: {} anchors, {} inliers; all: {} anchors, {} inliers", one.anchors_matched, one.inliers, all.anchors_matched, all.inliers);
+    println!(
+        "adaptive: {} anchors, {} inliers; all: {} anchors, {} inliers",
+        one.anchors_matched, one.inliers, all.anchors_matched, all.inliers
+    );
     assert!(one.localized() && all.localized(), "{} / {}", one.message, all.message);
     assert!(one.inliers >= SolveOptions::default().confident_inliers);
     assert_eq!(one.anchors_matched, 1);
     assert_eq!(all.anchors_matched, 3);
     // Not confident after the first anchor: the next ones are matched jointly.
-    let strict = solve(&views, &anchors, &SolveOptions { confident_inliers: one.inliers + 1, ..Default::default() }).unwrap();
+    let strict =
+        solve(&views, &anchors, &SolveOptions { confident_inliers: one.inliers + 1, ..Default::default() }).unwrap();
     assert!(strict.localized() && strict.anchors_matched >= 2 && strict.matches > one.matches, "{}", strict.message);
     for s in [&one, &all, &strict] {
         let (dt, dr) = cm(&s.rig_from_map.unwrap().inverse(), &poses[1]);
@@ -123,7 +142,11 @@ fn panorama_localizes_against_rgbd_anchors() {
     assert!(sol.localized(), "{}", sol.message);
     let est = sol.rig_from_map.unwrap().inverse();
     let (dt, dr) = cm(&est, &pano_pose);
-    println!("panorama: {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm", sol.inliers, fiducial_error_cm(&est, &pano_pose));
+    println!(
+        "panorama: {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm",
+        sol.inliers,
+        fiducial_error_cm(&est, &pano_pose)
+    );
     assert!(dt < 5.0 && dr < 1.0, "{dt} cm {dr} deg");
 }
 
@@ -132,9 +155,16 @@ fn a_different_scene_is_not_localized() {
     let cam = camera(512, 384, 60.0);
     let a = anchor_at(0, &cam);
     let wall = sim_scene::library::spalling_wall(3, false).unwrap();
-    let pose = sim_scene::look_at(&nalgebra::Point3::new(4.0, 0.0, 1.6), &nalgebra::Point3::new(0.0, 0.0, 1.5), &nalgebra::Vector3::z()).unwrap();
+    let pose = sim_scene::look_at(
+        &nalgebra::Point3::new(4.0, 0.0, 1.6),
+        &nalgebra::Point3::new(0.0, 0.0, 1.5),
+        &nalgebra::Vector3::z(),
+    )
+    .unwrap();
     let f = sim_scene::render_pinhole(&wall.scene, &cam, &pose, &RenderOptions::default());
-    let view = engine().pinhole_view(ORB, "query", image(&f).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity()).unwrap();
+    let view = engine()
+        .pinhole_view(ORB, "query", image(&f).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
+        .unwrap();
     let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
     println!("other scene: {:?} {}", sol.failure, sol.message);
     assert!(!sol.localized());

@@ -17,7 +17,8 @@ use tonic::{Code, Request};
 
 fn signed<T>(secret: &[u8], msg: T) -> Request<T> {
     let mut h = http::HeaderMap::new();
-    Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 }.sign_into(secret, &mut h);
+    Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 }
+        .sign_into(secret, &mut h);
     let mut r = Request::new(msg);
     for k in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
         r.metadata_mut().insert(k, h[k].to_str().unwrap().parse().unwrap());
@@ -45,21 +46,57 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
     let mut store = MapStoreServiceClient::new(channel(ms_a).await);
     let mut loc = LocalizationServiceClient::new(channel(lo_a).await);
 
-    store.create_site(signed(&secret, pb::CreateSiteRequest { site: Some(pb::Site { display_name: "s".into(), ..Default::default() }), site_id: "s1".into(), request_id: String::new() })).await.unwrap();
-    let map = pb::Map { display_name: "m".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
-    let map = store.create_map(signed(&secret, pb::CreateMapRequest { parent: "sites/s1".into(), map: Some(map), map_id: "m1".into(), request_id: String::new() })).await.unwrap().into_inner().name;
+    store
+        .create_site(signed(
+            &secret,
+            pb::CreateSiteRequest {
+                site: Some(pb::Site { display_name: "s".into(), ..Default::default() }),
+                site_id: "s1".into(),
+                request_id: String::new(),
+            },
+        ))
+        .await
+        .unwrap();
+    let map = pb::Map {
+        display_name: "m".into(),
+        kind: pb::MapKind::PointCloud as i32,
+        frame: "m_r".into(),
+        ..Default::default()
+    };
+    let map = store
+        .create_map(signed(
+            &secret,
+            pb::CreateMapRequest {
+                parent: "sites/s1".into(),
+                map: Some(map),
+                map_id: "m1".into(),
+                request_id: String::new(),
+            },
+        ))
+        .await
+        .unwrap()
+        .into_inner()
+        .name;
 
     // The 1x1 PNG of the end-to-end platform test.
     let png1 = vec![
-        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0, 0, 0, 13, 0x49, 0x48, 0x44, 0x52, 0, 0, 0, 1, 0, 0, 0, 1, 8, 0, 0, 0, 0, 0x3A,
-        0x7E, 0x9B, 0x55, 0, 0, 0, 10, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x60, 0, 0, 0, 2, 0, 1, 0x48, 0xAF, 0xA4, 0x71, 0, 0, 0,
-        0, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
+        0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0, 0, 0, 13, 0x49, 0x48, 0x44, 0x52, 0, 0, 0, 1, 0, 0, 0, 1, 8,
+        0, 0, 0, 0, 0x3A, 0x7E, 0x9B, 0x55, 0, 0, 0, 10, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x60, 0, 0, 0, 2, 0,
+        1, 0x48, 0xAF, 0xA4, 0x71, 0, 0, 0, 0, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
     ];
     let tiny = pb::LocalizeRequest {
         map: "sites/s1/maps/nope".into(),
         device_id: "hl2".into(),
         image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png1 }),
-        camera: Some(pb::PinholeIntrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0, width: 640, height: 480, distortion: None }),
+        camera: Some(pb::PinholeIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 320.0,
+            cy: 240.0,
+            width: 640,
+            height: 480,
+            distortion: None,
+        }),
         local_pose: pose_pb("c_q", "m_q", &Isometry3::identity()),
         ..Default::default()
     };
@@ -83,7 +120,8 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
     assert!(anchor.keypoint_count >= 100, "{}", anchor.keypoint_count);
 
     // The device's local map is offset from the reference map.
-    let mq_from_mr = Isometry3::from_parts(Translation3::new(2.0, -1.0, 0.3), UnitQuaternion::from_euler_angles(0.0, 0.1, 0.8));
+    let mq_from_mr =
+        Isometry3::from_parts(Translation3::new(2.0, -1.0, 0.3), UnitQuaternion::from_euler_angles(0.0, 0.1, 0.8));
     let local = mq_from_mr * poses[1];
     let q = render(&cam, &poses[1], 0.0, 5);
     let req = pb::LocalizeRequest {
@@ -111,7 +149,10 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
     let shift = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.0), UnitQuaternion::identity());
     let upd = pb::UpdateReferencePosesRequest {
         map: map.clone(),
-        updates: vec![pb::AnchorPoseUpdate { anchor: anchor.name.clone(), reference_pose: pose_pb("c_r", "m_r", &(shift * poses[0])) }],
+        updates: vec![pb::AnchorPoseUpdate {
+            anchor: anchor.name.clone(),
+            reference_pose: pose_pb("c_r", "m_r", &(shift * poses[0])),
+        }],
     };
     let u = loc.update_reference_poses(signed(&secret, upd)).await.unwrap().into_inner();
     assert_eq!(u.anchors.len(), 1);
@@ -124,7 +165,13 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
     println!("recomputed alignment vs shift * old: {dt:.4} cm {dr:.5} deg");
     assert!(dt < 1e-3 && dr < 1e-4);
     // Localizing again now sees the moved anchor (new version, not the cached one).
-    let req = pb::LocalizeRequest { map: map.clone(), image: image(&q), camera: Some(intrinsics(&cam)), local_pose: pose_pb("c_q", "m_q", &local), ..Default::default() };
+    let req = pb::LocalizeRequest {
+        map: map.clone(),
+        image: image(&q),
+        camera: Some(intrinsics(&cam)),
+        local_pose: pose_pb("c_q", "m_q", &local),
+        ..Default::default()
+    };
     let r2 = loc.localize(signed(&secret, req)).await.unwrap().into_inner();
     let qp2 = rigid("q", r2.query_pose.as_ref()).unwrap().iso;
     assert!(cm(&qp2, &(shift * poses[1])).0 < 2.0);
@@ -132,7 +179,10 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
     // A second loop closure recomputes only the newest revision.
     let upd = pb::UpdateReferencePosesRequest {
         map: map.clone(),
-        updates: vec![pb::AnchorPoseUpdate { anchor: anchor.name.clone(), reference_pose: pose_pb("c_r", "m_r", &poses[0]) }],
+        updates: vec![pb::AnchorPoseUpdate {
+            anchor: anchor.name.clone(),
+            reference_pose: pose_pb("c_r", "m_r", &poses[0]),
+        }],
     };
     let u2 = loc.update_reference_poses(signed(&secret, upd)).await.unwrap().into_inner();
     assert_eq!(u2.recomputed_alignments.len(), 1);

@@ -17,7 +17,12 @@ use tonic::Code;
 
 const BUDGET: u64 = 40_000_000;
 
-fn localize_req(map: &str, cam: &sim_geometry::camera::PinholeCamera, f: &sim_scene::Frame, local: &Isometry3<f64>) -> pb::LocalizeRequest {
+fn localize_req(
+    map: &str,
+    cam: &sim_geometry::camera::PinholeCamera,
+    f: &sim_scene::Frame,
+    local: &Isometry3<f64>,
+) -> pb::LocalizeRequest {
     pb::LocalizeRequest {
         map: map.into(),
         image: image(f),
@@ -76,7 +81,10 @@ async fn batch_anchors_sample_a_mapping_run_and_localize_a_query() {
     assert!(localized(&resp), "{}", resp.message);
     let est = rigid("q", resp.query_pose.as_ref()).unwrap().iso;
     let (dt, dr) = cm(&est, &poses[4]);
-    println!("batch-anchor SSL: {} inliers, err {dt:.2} cm {dr:.3} deg, anchors {:?}", resp.inlier_count, resp.anchors_used);
+    println!(
+        "batch-anchor SSL: {} inliers, err {dt:.2} cm {dr:.3} deg, anchors {:?}",
+        resp.inlier_count, resp.anchors_used
+    );
     assert!(dt < 2.0 && dr < 1.0, "{dt} cm {dr} deg");
 
     // Every frame without depth: FAILED_PRECONDITION naming the frames.
@@ -97,9 +105,11 @@ async fn rig_localizes_when_only_some_cameras_overlap_an_anchor() {
     let poses = orbit();
     let a0 = create_rgbd(&mut s, "a0", rgbd_view(&cam, &poses[0], 0)).await.unwrap();
     // The device's own map m_q is offset from the reference map m_r.
-    let mq_from_mr = Isometry3::from_parts(Translation3::new(3.0, 1.0, -0.5), UnitQuaternion::from_euler_angles(0.05, -0.1, 0.7));
+    let mq_from_mr =
+        Isometry3::from_parts(Translation3::new(3.0, 1.0, -0.5), UnitQuaternion::from_euler_angles(0.05, -0.1, 0.7));
     let cams = [poses[1], turned(&poses[1], 15.0, 0.0), turned(&poses[1], 100.0, 0.0)];
-    let frames: Vec<sim_scene::Frame> = cams.iter().enumerate().map(|(i, c)| render(&cam, c, 0.0, 50 + i as u64)).collect();
+    let frames: Vec<sim_scene::Frame> =
+        cams.iter().enumerate().map(|(i, c)| render(&cam, c, 0.0, 50 + i as u64)).collect();
 
     // Camera 2 looks away from the pier: alone it is not localized.
     let r = s.req(localize_req(&s.map, &cam, &frames[2], &(mq_from_mr * cams[2])));
@@ -110,7 +120,11 @@ async fn rig_localizes_when_only_some_cameras_overlap_an_anchor() {
     let images = cams
         .iter()
         .zip(&frames)
-        .map(|(c, f)| pb::RigImage { image: image(f), camera: Some(intrinsics(&cam)), local_pose: pose_pb("c_q", "m_q", &(mq_from_mr * c)) })
+        .map(|(c, f)| pb::RigImage {
+            image: image(f),
+            camera: Some(intrinsics(&cam)),
+            local_pose: pose_pb("c_q", "m_q", &(mq_from_mr * c)),
+        })
         .collect();
     let req = pb::LocalizeRigRequest { map: s.map.clone(), device_id: "rig-1".into(), images, ..Default::default() };
     let r = s.req(req);
@@ -134,7 +148,11 @@ async fn rig_localizes_when_only_some_cameras_overlap_an_anchor() {
     let mut bad = pb::LocalizeRigRequest { map: s.map.clone(), ..Default::default() };
     for (i, f) in frames.iter().take(2).enumerate() {
         let to = if i == 0 { "m_q" } else { "m_other" };
-        bad.images.push(pb::RigImage { image: image(f), camera: Some(intrinsics(&cam)), local_pose: pose_pb("c_q", to, &cams[i]) });
+        bad.images.push(pb::RigImage {
+            image: image(f),
+            camera: Some(intrinsics(&cam)),
+            local_pose: pose_pb("c_q", to, &cams[i]),
+        });
     }
     let r = s.req(bad);
     let e = s.loc.localize_rig(r).await.unwrap_err();
@@ -165,7 +183,11 @@ async fn panorama_localizes_over_grpc_and_is_stored_in_place() {
     assert!(localized(&res), "{}", res.message);
     let est = rigid("q", res.query_pose.as_ref()).unwrap().iso;
     let (dt, dr) = cm(&est, &pano_pose);
-    println!("gRPC panorama: {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm", res.inlier_count, fiducial_error_cm(&est, &pano_pose));
+    println!(
+        "gRPC panorama: {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm",
+        res.inlier_count,
+        fiducial_error_cm(&est, &pano_pose)
+    );
     assert!(dt < 5.0 && dr < 1.0, "{dt} cm {dr} deg");
     // Stored as a panorama resource at the estimated pose, readable from the map store.
     let p = out.panorama.unwrap();
@@ -176,7 +198,11 @@ async fn panorama_localizes_over_grpc_and_is_stored_in_place() {
     assert!(cm(&stored, &est).0 < 1e-6);
     assert_eq!(back.camera.map(|c| (c.width, c.height)), Some((1024, 512)));
     // Not 2:1: INVALID_ARGUMENT.
-    let r = s.req(pb::LocalizePanoramaRequest { map: s.map.clone(), image: image(&render(&cam, &poses[0], 0.0, 1)), ..Default::default() });
+    let r = s.req(pb::LocalizePanoramaRequest {
+        map: s.map.clone(),
+        image: image(&render(&cam, &poses[0], 0.0, 1)),
+        ..Default::default()
+    });
     let e = s.loc.localize_panorama(r).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
     assert!(e.message().contains("2:1"), "{}", e.message());

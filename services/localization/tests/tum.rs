@@ -21,15 +21,28 @@ fn tum_fr2_desk_orb_localizes_odd_frames() {
     let seq = sim_data::tum::load(&dir).unwrap();
     let k = seq.camera.to_pb();
     let frames: Vec<(String, Isometry3<f64>)> = seq.frames.into_iter().map(|f| (f.name, f.pose)).collect();
-    let img = |i: usize| Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: std::fs::read(dir.join("rgb").join(format!("{}.png", frames[i].0))).unwrap() });
+    let img = |i: usize| {
+        Some(pb::EncodedImage {
+            encoding: pb::ImageEncoding::Png as i32,
+            data: std::fs::read(dir.join("rgb").join(format!("{}.png", frames[i].0))).unwrap(),
+        })
+    };
     let engine = Engine::new(Extractors::new(ModelPaths::new("/nonexistent")), 40_000_000);
     let ft = pb::FeatureType::Orb;
     let refs: Vec<usize> = (0..frames.len()).step_by(2).collect();
     let anchors: Vec<Arc<CandidateAnchor>> = refs
         .windows(2)
         .map(|w| {
-            let posed = |i: usize| pb::PosedImage { image: img(i), camera: Some(k.clone()), pose: Some(rigid_to_pb("c_r", "m_r", &frames[i].1)) };
-            CandidateAnchor::from_built(&format!("a{}", w[0]), engine.posed_anchor(ft, &[posed(w[0]), posed(w[1])]).unwrap(), frames[w[0]].1)
+            let posed = |i: usize| pb::PosedImage {
+                image: img(i),
+                camera: Some(k.clone()),
+                pose: Some(rigid_to_pb("c_r", "m_r", &frames[i].1)),
+            };
+            CandidateAnchor::from_built(
+                &format!("a{}", w[0]),
+                engine.posed_anchor(ft, &[posed(w[0]), posed(w[1])]).unwrap(),
+                frames[w[0]].1,
+            )
         })
         .collect();
     let (mut ok, mut errs) = (0, Vec::new());

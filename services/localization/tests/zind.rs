@@ -33,7 +33,9 @@ use sim_localization::panorama;
 use sim_proto::v1 as pb;
 
 fn zind_dir() -> Option<PathBuf> {
-    let base = std::env::var_os("SIM_DATA_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
+    let base = std::env::var_os("SIM_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
     let dir = base.join("zind_tour").join("panos");
     if dir.is_dir() {
         return Some(dir);
@@ -64,12 +66,21 @@ fn real_panoramas_give_textured_cubemap_faces() {
     let Some(dir) = zind_dir() else { return };
     let engine = engine();
     let mut side_textured = Vec::new();
-    for name in ["floor_01_partial_room_09_pano_2.jpg", "floor_01_partial_room_06_pano_11.jpg", "floor_01_partial_room_15_pano_34.jpg"] {
+    for name in [
+        "floor_01_partial_room_09_pano_2.jpg",
+        "floor_01_partial_room_06_pano_11.jpg",
+        "floor_01_partial_room_15_pano_34.jpg",
+    ] {
         let data = std::fs::read(dir.join(name)).unwrap();
         let img = pb::EncodedImage { encoding: pb::ImageEncoding::Jpeg as i32, data };
         let (views, pano) = panorama::views(&engine, pb::FeatureType::Orb, &img, 6, 0).unwrap();
         let counts: Vec<usize> = views.iter().map(|v| v.features.len()).collect();
-        println!("{name}: {}x{}, 6 faces of {} px, ORB keypoints per face {counts:?}", pano.width, pano.height, pano.width / 4);
+        println!(
+            "{name}: {}x{}, 6 faces of {} px, ORB keypoints per face {counts:?}",
+            pano.width,
+            pano.height,
+            pano.width / 4
+        );
         assert_eq!((pano.width, pano.height), (2048, 1024));
         assert_eq!(views.len(), 6);
         side_textured.push(counts[..4].iter().filter(|&&c| c >= 200).count());
@@ -99,9 +110,13 @@ async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
             .flat_map(|j| (0..cam.width).map(move |i| (i, j)))
             .map(|(i, j)| (radius * cam.unproject(&nalgebra::Point2::new(f64::from(i), f64::from(j))).z) as f32)
             .collect();
-        let pose = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&face.rotation));
+        let pose =
+            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&face.rotation));
         let view = pb::RgbdView {
-            image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_grey(m.data_bytes().unwrap(), cam.width, cam.height) }),
+            image: Some(pb::EncodedImage {
+                encoding: pb::ImageEncoding::Png as i32,
+                data: png_grey(m.data_bytes().unwrap(), cam.width, cam.height),
+            }),
             depth: Some(pb::DepthImage {
                 encoding: pb::DepthEncoding::RawF32Le as i32,
                 data: depth.iter().flat_map(|d| d.to_le_bytes()).collect(),
@@ -112,7 +127,12 @@ async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
             camera: Some(intrinsics(cam)),
             reference_pose: pose_pb("c_r", "m_r", &pose),
         };
-        let req = pb::CreateAnchorRequest { parent: s.map.clone(), anchor_id: format!("face{i}"), source: Some(pb::create_anchor_request::Source::Rgbd(view)), ..Default::default() };
+        let req = pb::CreateAnchorRequest {
+            parent: s.map.clone(),
+            anchor_id: format!("face{i}"),
+            source: Some(pb::create_anchor_request::Source::Rgbd(view)),
+            ..Default::default()
+        };
         let r = s.req(req);
         let a = s.loc.create_anchor(r).await.unwrap().into_inner();
         println!("anchor {} ({}): {} keypoints", a.name, face.name, a.keypoint_count);
@@ -121,9 +141,13 @@ async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
     // delta = 2 pi shift / W (longitude = atan2(x, z)), so T_B^A = R_y(-delta).
     let shift = 421usize; // 74.0°
     let wu = w as usize;
-    let turned_px: Vec<u8> = (0..h as usize).flat_map(|r| (0..wu).map(move |c| (r, c))).map(|(r, c)| px[r * wu + (c + wu - shift) % wu]).collect();
+    let turned_px: Vec<u8> = (0..h as usize)
+        .flat_map(|r| (0..wu).map(move |c| (r, c)))
+        .map(|(r, c)| px[r * wu + (c + wu - shift) % wu])
+        .collect();
     let delta = std::f64::consts::TAU * shift as f64 / f64::from(w);
-    let truth = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -delta));
+    let truth =
+        Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -delta));
     let req = pb::LocalizePanoramaRequest {
         map: s.map.clone(),
         image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_grey(&turned_px, w, h) }),

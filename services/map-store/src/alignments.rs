@@ -7,10 +7,10 @@ use sim_store::maps::map_name;
 use tonic::Request;
 use tracing::instrument;
 
+use crate::Svc;
 use crate::conv;
 use crate::error::{Error, invalid};
 use crate::util::{MAX_SHORT_TEXT, new_id, non_negative, page_of, parse, request_id, text, ts};
-use crate::Svc;
 
 /// Most observations one alignment may carry.
 const MAX_OBSERVATIONS: usize = 1024;
@@ -49,7 +49,10 @@ fn anchor_ref(field: &'static str, site: &str, name: &str) -> Result<(String, St
 
 impl Svc {
     #[instrument(name = "map_store.alignment.create", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn create_alignment(&self, req: Request<pb::CreateAlignmentRequest>) -> Result<pb::Alignment, Error> {
+    pub(crate) async fn create_alignment(
+        &self,
+        req: Request<pb::CreateAlignmentRequest>,
+    ) -> Result<pb::Alignment, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let site = parse("parent", &r.parent, &["sites"])?[0];
@@ -71,7 +74,8 @@ impl Svc {
             return invalid("alignment.inlier_count: must not be negative");
         }
         let transform = conv::pose("alignment.transform", a.transform.as_ref())?;
-        let query_local_pose = a.query_local_pose.as_ref().map(|q| conv::pose("alignment.query_local_pose", Some(q))).transpose()?;
+        let query_local_pose =
+            a.query_local_pose.as_ref().map(|q| conv::pose("alignment.query_local_pose", Some(q))).transpose()?;
         let mut observations = Vec::with_capacity(a.observations.len());
         for (i, o) in a.observations.iter().enumerate() {
             let (anchor_map_id, anchor_id) = anchor_ref("alignment.observations.anchor", site, &o.anchor)?;
@@ -81,7 +85,10 @@ impl Svc {
             observations.push(ObservationRow {
                 anchor_map_id,
                 anchor_id,
-                query_in_anchor: conv::pose(&format!("alignment.observations[{i}].query_in_anchor"), o.query_in_anchor.as_ref())?,
+                query_in_anchor: conv::pose(
+                    &format!("alignment.observations[{i}].query_in_anchor"),
+                    o.query_in_anchor.as_ref(),
+                )?,
                 inlier_count: o.inlier_count,
             });
         }
@@ -96,7 +103,10 @@ impl Svc {
         };
         let frame = self.store.get_map(site, &new.map_id).await?.frame;
         if new.transform.to_frame != frame {
-            return invalid(format!("alignment.transform.to_frame: {:?} differs from the map frame {frame:?}", new.transform.to_frame));
+            return invalid(format!(
+                "alignment.transform.to_frame: {:?} differs from the map frame {frame:?}",
+                new.transform.to_frame
+            ));
         }
         Ok(alignment_pb(self.store.create_alignment(site, &id, &new, rid).await?))
     }
@@ -110,7 +120,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.alignment.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_alignments(&self, req: Request<pb::ListAlignmentsRequest>) -> Result<pb::ListAlignmentsResponse, Error> {
+    pub(crate) async fn list_alignments(
+        &self,
+        req: Request<pb::ListAlignmentsRequest>,
+    ) -> Result<pb::ListAlignmentsResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let site = parse("parent", &r.parent, &["sites"])?[0];
@@ -120,6 +133,9 @@ impl Svc {
             device_id: (!r.device_id.is_empty()).then(|| r.device_id.clone()),
         };
         let out = self.store.list_alignments(site, &filter, &page_of(r)?).await?;
-        Ok(pb::ListAlignmentsResponse { alignments: out.items.into_iter().map(alignment_pb).collect(), next_page_token: out.next_page_token })
+        Ok(pb::ListAlignmentsResponse {
+            alignments: out.items.into_iter().map(alignment_pb).collect(),
+            next_page_token: out.next_page_token,
+        })
     }
 }

@@ -1,18 +1,19 @@
 //! Anchors and panoramas (both placed in a map's frame).
 
 use sim_proto::v1 as pb;
+use sim_store::Pose;
 use sim_store::anchors::{AnchorPatch, AnchorRow, NewAnchor, anchor_name};
 use sim_store::panoramas::{NewPanorama, PanoramaRow, panorama_name};
-use sim_store::Pose;
 use tonic::Request;
 use tracing::instrument;
 
+use crate::Svc;
 use crate::conv;
 use crate::error::{Error, invalid};
 use crate::util::{enum_value, mask, new_id, page_of, parse, request_id, time, ts};
-use crate::Svc;
 
-const ANCHOR_FIELDS: &[&str] = &["reference_pose", "camera", "feature_type", "keypoint_count", "features", "global_descriptor"];
+const ANCHOR_FIELDS: &[&str] =
+    &["reference_pose", "camera", "feature_type", "keypoint_count", "features", "global_descriptor"];
 
 fn anchor_pb(a: AnchorRow) -> pb::Anchor {
     pb::Anchor {
@@ -109,7 +110,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.anchor.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_anchors(&self, req: Request<pb::ListAnchorsRequest>) -> Result<pb::ListAnchorsResponse, Error> {
+    pub(crate) async fn list_anchors(
+        &self,
+        req: Request<pb::ListAnchorsRequest>,
+    ) -> Result<pb::ListAnchorsResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites", "maps"])?;
@@ -127,7 +131,10 @@ impl Svc {
             }
         };
         let out = self.store.list_anchors(ids[0], ids[1], near, full, &page_of(r)?).await?;
-        Ok(pb::ListAnchorsResponse { anchors: out.items.into_iter().map(anchor_pb).collect(), next_page_token: out.next_page_token })
+        Ok(pb::ListAnchorsResponse {
+            anchors: out.items.into_iter().map(anchor_pb).collect(),
+            next_page_token: out.next_page_token,
+        })
     }
 
     #[instrument(name = "map_store.anchor.update", skip_all)]
@@ -147,8 +154,14 @@ impl Svc {
         let patch = AnchorPatch {
             pose,
             camera: m.contains("camera").then(|| conv::pinhole("anchor.camera", a.camera.as_ref())).transpose()?,
-            feature_type: m.contains("feature_type").then(|| enum_value::<pb::FeatureType>("anchor.feature_type", a.feature_type)).transpose()?,
-            keypoint_count: m.contains("keypoint_count").then(|| count("anchor.keypoint_count", a.keypoint_count)).transpose()?,
+            feature_type: m
+                .contains("feature_type")
+                .then(|| enum_value::<pb::FeatureType>("anchor.feature_type", a.feature_type))
+                .transpose()?,
+            keypoint_count: m
+                .contains("keypoint_count")
+                .then(|| count("anchor.keypoint_count", a.keypoint_count))
+                .transpose()?,
             features: m.contains("features").then(|| a.features.clone()),
             global_descriptor: m.contains("global_descriptor").then(|| descriptor(&a.global_descriptor)).transpose()?,
         };
@@ -156,7 +169,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.anchor.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_anchor(&self, req: Request<pb::DeleteAnchorRequest>) -> Result<pb::DeleteAnchorResponse, Error> {
+    pub(crate) async fn delete_anchor(
+        &self,
+        req: Request<pb::DeleteAnchorRequest>,
+    ) -> Result<pb::DeleteAnchorResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "maps", "anchors"])?;
         p.require_site(ids[0])?;
@@ -180,7 +196,8 @@ impl Svc {
             }
         }
         let (cam_w, cam_h) = pano.camera.as_ref().map(|c| (c.width, c.height)).unwrap_or((0, 0));
-        let dim = |v: u32, f: &str| i32::try_from(v).map_err(|_| Error::Invalid(format!("panorama.camera.{f}: too large")));
+        let dim =
+            |v: u32, f: &str| i32::try_from(v).map_err(|_| Error::Invalid(format!("panorama.camera.{f}: too large")));
         let inlier_count = count("panorama.inlier_count", pano.inlier_count)?;
         let capture_time = time("panorama.capture_time", pano.capture_time.as_ref())?;
         let frame = self.store.get_map(ids[0], ids[1]).await?.frame;
@@ -204,17 +221,26 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.panorama.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_panoramas(&self, req: Request<pb::ListPanoramasRequest>) -> Result<pb::ListPanoramasResponse, Error> {
+    pub(crate) async fn list_panoramas(
+        &self,
+        req: Request<pb::ListPanoramasRequest>,
+    ) -> Result<pb::ListPanoramasResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites", "maps"])?;
         p.require_site(ids[0])?;
         let out = self.store.list_panoramas(ids[0], ids[1], &page_of(r)?).await?;
-        Ok(pb::ListPanoramasResponse { panoramas: out.items.into_iter().map(panorama_pb).collect(), next_page_token: out.next_page_token })
+        Ok(pb::ListPanoramasResponse {
+            panoramas: out.items.into_iter().map(panorama_pb).collect(),
+            next_page_token: out.next_page_token,
+        })
     }
 
     #[instrument(name = "map_store.panorama.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_panorama(&self, req: Request<pb::DeletePanoramaRequest>) -> Result<pb::DeletePanoramaResponse, Error> {
+    pub(crate) async fn delete_panorama(
+        &self,
+        req: Request<pb::DeletePanoramaRequest>,
+    ) -> Result<pb::DeletePanoramaResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "maps", "panoramas"])?;
         p.require_site(ids[0])?;

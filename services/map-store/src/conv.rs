@@ -26,7 +26,12 @@ pub fn pose(field: &str, t: Option<&pb::RigidTransform>) -> Result<Pose, Error> 
     frame(field, &r.to_frame)?;
     let q = r.iso.rotation.quaternion();
     let v = r.iso.translation.vector;
-    Ok(Pose { from_frame: r.from_frame, to_frame: r.to_frame, rotation: [q.w, q.i, q.j, q.k], translation: [v.x, v.y, v.z] })
+    Ok(Pose {
+        from_frame: r.from_frame,
+        to_frame: r.to_frame,
+        rotation: [q.w, q.i, q.j, q.k],
+        translation: [v.x, v.y, v.z],
+    })
 }
 
 /// The message form of a stored pose.

@@ -2,22 +2,37 @@
 
 use sim_proto::v1 as pb;
 use sim_proto::v1::annotation::Geometry as PbGeometry;
-use sim_store::annotations::{AnnotationFilter, AnnotationGeometry, AnnotationPatch, AnnotationRow, NewAnnotation, annotation_name};
+use sim_store::annotations::{
+    AnnotationFilter, AnnotationGeometry, AnnotationPatch, AnnotationRow, NewAnnotation, annotation_name,
+};
 use sim_store::inspections::{InspectionFilter, InspectionPatch, InspectionRow, NewInspection, inspection_name};
 use sim_store::maps::map_name;
 use sim_store::structures::{element_name, structure_name};
 use tonic::Request;
 use tracing::instrument;
 
+use crate::Svc;
 use crate::conv;
 use crate::error::{Error, invalid};
-use crate::util::{MAX_LONG_TEXT, MAX_SHORT_TEXT, enum_value, mask, new_id, non_negative, page_of, parse, request_id, text, time, time_range, ts};
-use crate::Svc;
+use crate::util::{
+    MAX_LONG_TEXT, MAX_SHORT_TEXT, enum_value, mask, new_id, non_negative, page_of, parse, request_id, text, time,
+    time_range, ts,
+};
 
-const INSPECTION_FIELDS: &[&str] = &["structure", "map", "display_name", "description", "state", "start_time", "end_time"];
+const INSPECTION_FIELDS: &[&str] =
+    &["structure", "map", "display_name", "description", "state", "start_time", "end_time"];
 const ANNOTATION_FIELDS: &[&str] = &[
-    "element", "defect_type", "geometry", "boundary", "point", "box", "area_m2", "length_m", "max_width_mm",
-    "condition_state", "notes",
+    "element",
+    "defect_type",
+    "geometry",
+    "boundary",
+    "point",
+    "box",
+    "area_m2",
+    "length_m",
+    "max_width_mm",
+    "condition_state",
+    "notes",
 ];
 
 fn inspection_pb(r: InspectionRow) -> pb::Inspection {
@@ -42,7 +57,11 @@ fn annotation_pb(r: AnnotationRow) -> pb::Annotation {
         AnnotationGeometry::Box { frame, min, max } => PbGeometry::Box(conv::box3_pb(&frame, min, max)),
         AnnotationGeometry::Boundary { frame, exterior, holes } => {
             let ring = |pts: Vec<[f64; 3]>| pb::Ring3 { points: pts.into_iter().map(conv::vec3_pb).collect() };
-            PbGeometry::Boundary(pb::Polygon3 { frame, exterior: Some(ring(exterior)), holes: holes.into_iter().map(ring).collect() })
+            PbGeometry::Boundary(pb::Polygon3 {
+                frame,
+                exterior: Some(ring(exterior)),
+                holes: holes.into_iter().map(ring).collect(),
+            })
         }
     });
     pb::Annotation {
@@ -97,7 +116,8 @@ fn geometry(g: Option<&PbGeometry>) -> Result<Option<AnnotationGeometry>, Error>
         }
         Some(PbGeometry::Boundary(poly)) => {
             let ring = |field: &str, r: Option<&pb::Ring3>| -> Result<Vec<[f64; 3]>, Error> {
-                let mut pts: Vec<[f64; 3]> = sim_kit::convert::ring3(field, r)?.into_iter().map(|p| [p.x, p.y, p.z]).collect();
+                let mut pts: Vec<[f64; 3]> =
+                    sim_kit::convert::ring3(field, r)?.into_iter().map(|p| [p.x, p.y, p.z]).collect();
                 if pts.len() > 3 && pts.first() == pts.last() {
                     pts.pop();
                 }
@@ -138,13 +158,18 @@ impl Svc {
             _ => return Ok(()),
         };
         match frame {
-            Some(f) if f != given => invalid(format!("annotation geometry frame {given:?} differs from the map frame {f:?}")),
+            Some(f) if f != given => {
+                invalid(format!("annotation geometry frame {given:?} differs from the map frame {f:?}"))
+            }
             _ => Ok(()),
         }
     }
 
     #[instrument(name = "map_store.inspection.create", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn create_inspection(&self, req: Request<pb::CreateInspectionRequest>) -> Result<pb::Inspection, Error> {
+    pub(crate) async fn create_inspection(
+        &self,
+        req: Request<pb::CreateInspectionRequest>,
+    ) -> Result<pb::Inspection, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let site = parse("parent", &r.parent, &["sites"])?[0];
@@ -154,7 +179,8 @@ impl Svc {
             return invalid("inspection.structure: required");
         }
         let new = NewInspection {
-            structure_id: same_site("inspection.structure", site, &i.structure, &["sites", "structures"])?[0].to_string(),
+            structure_id: same_site("inspection.structure", site, &i.structure, &["sites", "structures"])?[0]
+                .to_string(),
             map_id: optional_map(site, &i.map, "inspection.map")?,
             display_name: text("inspection.display_name", &i.display_name, MAX_SHORT_TEXT)?,
             description: text("inspection.description", &i.description, MAX_LONG_TEXT)?,
@@ -175,7 +201,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.inspection.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_inspections(&self, req: Request<pb::ListInspectionsRequest>) -> Result<pb::ListInspectionsResponse, Error> {
+    pub(crate) async fn list_inspections(
+        &self,
+        req: Request<pb::ListInspectionsRequest>,
+    ) -> Result<pb::ListInspectionsResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let site = parse("parent", &r.parent, &["sites"])?[0];
@@ -195,7 +224,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.inspection.update", skip_all)]
-    pub(crate) async fn update_inspection(&self, req: Request<pb::UpdateInspectionRequest>) -> Result<pb::Inspection, Error> {
+    pub(crate) async fn update_inspection(
+        &self,
+        req: Request<pb::UpdateInspectionRequest>,
+    ) -> Result<pb::Inspection, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let Some(i) = &r.inspection else { return invalid("inspection: required") };
@@ -211,8 +243,12 @@ impl Svc {
                 None
             },
             map_id: has("map").then(|| optional_map(site, &i.map, "inspection.map")).transpose()?,
-            display_name: has("display_name").then(|| text("inspection.display_name", &i.display_name, MAX_SHORT_TEXT)).transpose()?,
-            description: has("description").then(|| text("inspection.description", &i.description, MAX_LONG_TEXT)).transpose()?,
+            display_name: has("display_name")
+                .then(|| text("inspection.display_name", &i.display_name, MAX_SHORT_TEXT))
+                .transpose()?,
+            description: has("description")
+                .then(|| text("inspection.description", &i.description, MAX_LONG_TEXT))
+                .transpose()?,
             state: has("state").then(|| enum_value::<pb::InspectionState>("inspection.state", i.state)).transpose()?,
             start_time: has("start_time").then(|| time("inspection.start_time", i.start_time.as_ref())).transpose()?,
             end_time: has("end_time").then(|| time("inspection.end_time", i.end_time.as_ref())).transpose()?,
@@ -221,7 +257,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.inspection.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_inspection(&self, req: Request<pb::DeleteInspectionRequest>) -> Result<pb::DeleteInspectionResponse, Error> {
+    pub(crate) async fn delete_inspection(
+        &self,
+        req: Request<pb::DeleteInspectionRequest>,
+    ) -> Result<pb::DeleteInspectionResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "inspections"])?;
         p.require_site(ids[0])?;
@@ -230,7 +269,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.annotation.create", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn create_annotation(&self, req: Request<pb::CreateAnnotationRequest>) -> Result<pb::Annotation, Error> {
+    pub(crate) async fn create_annotation(
+        &self,
+        req: Request<pb::CreateAnnotationRequest>,
+    ) -> Result<pb::Annotation, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites", "inspections"])?;
@@ -263,7 +305,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.annotation.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_annotations(&self, req: Request<pb::ListAnnotationsRequest>) -> Result<pb::ListAnnotationsResponse, Error> {
+    pub(crate) async fn list_annotations(
+        &self,
+        req: Request<pb::ListAnnotationsRequest>,
+    ) -> Result<pb::ListAnnotationsResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = sim_kit::names::parse("parent", &r.parent, &["sites", "inspections"], true)?;
@@ -313,7 +358,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.annotation.update", skip_all)]
-    pub(crate) async fn update_annotation(&self, req: Request<pb::UpdateAnnotationRequest>) -> Result<pb::Annotation, Error> {
+    pub(crate) async fn update_annotation(
+        &self,
+        req: Request<pb::UpdateAnnotationRequest>,
+    ) -> Result<pb::Annotation, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let Some(a) = &r.annotation else { return invalid("annotation: required") };
@@ -325,11 +373,15 @@ impl Svc {
         let geom_set = has("geometry") || has("boundary") || has("point") || has("box");
         let patch = AnnotationPatch {
             element: has("element").then(|| optional_element(site, &a.element, "annotation.element")).transpose()?,
-            defect_type: has("defect_type").then(|| enum_value::<pb::DefectType>("annotation.defect_type", a.defect_type)).transpose()?,
+            defect_type: has("defect_type")
+                .then(|| enum_value::<pb::DefectType>("annotation.defect_type", a.defect_type))
+                .transpose()?,
             geometry: geom_set.then(|| geometry(a.geometry.as_ref())).transpose()?,
             area_m2: has("area_m2").then(|| non_negative("annotation.area_m2", a.area_m2)).transpose()?,
             length_m: has("length_m").then(|| non_negative("annotation.length_m", a.length_m)).transpose()?,
-            max_width_mm: has("max_width_mm").then(|| non_negative("annotation.max_width_mm", a.max_width_mm)).transpose()?,
+            max_width_mm: has("max_width_mm")
+                .then(|| non_negative("annotation.max_width_mm", a.max_width_mm))
+                .transpose()?,
             condition_state: has("condition_state").then(|| condition_state(a.condition_state)).transpose()?,
             notes: has("notes").then(|| text("annotation.notes", &a.notes, MAX_LONG_TEXT)).transpose()?,
         };
@@ -341,7 +393,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.annotation.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_annotation(&self, req: Request<pb::DeleteAnnotationRequest>) -> Result<pb::DeleteAnnotationResponse, Error> {
+    pub(crate) async fn delete_annotation(
+        &self,
+        req: Request<pb::DeleteAnnotationRequest>,
+    ) -> Result<pb::DeleteAnnotationResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "inspections", "annotations"])?;
         p.require_site(ids[0])?;
@@ -349,4 +404,3 @@ impl Svc {
         Ok(pb::DeleteAnnotationResponse {})
     }
 }
-

@@ -11,10 +11,10 @@ use tokio::io::AsyncReadExt;
 use tonic::{Request, Status, Streaming};
 use tracing::instrument;
 
+use crate::Svc;
 use crate::conv;
 use crate::error::{Error, invalid};
 use crate::util::{MAX_SHORT_TEXT, enum_value, mask, new_id, page_of, parse, request_id, required_text, text, ts};
-use crate::Svc;
 
 /// Size of each downloaded chunk.
 pub const DOWNLOAD_CHUNK_BYTES: usize = 1024 * 1024;
@@ -105,7 +105,10 @@ impl Svc {
         let site = parse("parent", &r.parent, &["sites"])?[0];
         p.require_site(site)?;
         let out = self.store.list_maps(site, &page_of(r)?).await?;
-        Ok(pb::ListMapsResponse { maps: out.items.into_iter().map(map_pb).collect(), next_page_token: out.next_page_token })
+        Ok(pb::ListMapsResponse {
+            maps: out.items.into_iter().map(map_pb).collect(),
+            next_page_token: out.next_page_token,
+        })
     }
 
     #[instrument(name = "map_store.map.update", skip_all)]
@@ -123,7 +126,10 @@ impl Svc {
             None => String::new(),
         };
         let patch = MapPatch {
-            display_name: mk.contains("display_name").then(|| text("map.display_name", &m.display_name, MAX_SHORT_TEXT)).transpose()?,
+            display_name: mk
+                .contains("display_name")
+                .then(|| text("map.display_name", &m.display_name, MAX_SHORT_TEXT))
+                .transpose()?,
             kind: mk.contains("kind").then(|| enum_value::<pb::MapKind>("map.kind", m.kind)).transpose()?,
             bounds: mk.contains("bounds").then(|| bounds(m.bounds.as_ref(), &bounds_frame)).transpose()?,
             frame,
@@ -143,7 +149,10 @@ impl Svc {
     /// Receives metadata then chunks; bytes are committed to the object store
     /// (fsynced) and verified before the metadata row is inserted.
     #[instrument(name = "map_store.asset.upload", skip_all, fields(parent = tracing::field::Empty, size_bytes = tracing::field::Empty))]
-    pub(crate) async fn upload_map_asset(&self, req: Request<Streaming<pb::UploadMapAssetRequest>>) -> Result<pb::MapAsset, Error> {
+    pub(crate) async fn upload_map_asset(
+        &self,
+        req: Request<Streaming<pb::UploadMapAssetRequest>>,
+    ) -> Result<pb::MapAsset, Error> {
         let p = self.verifier.principal(&req)?;
         let mut stream = req.into_inner();
         let first = stream.message().await?.ok_or_else(|| Error::Invalid("upload: empty stream".into()))?;
@@ -215,7 +224,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.asset.download", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn download_map_asset(&self, req: Request<pb::DownloadMapAssetRequest>) -> Result<DownloadStream, Error> {
+    pub(crate) async fn download_map_asset(
+        &self,
+        req: Request<pb::DownloadMapAssetRequest>,
+    ) -> Result<DownloadStream, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "maps", "assets"])?;
         p.require_site(ids[0])?;
@@ -224,23 +236,18 @@ impl Svc {
         let stream = futures::stream::try_unfold(reader, |mut reader| async move {
             let mut buf = Vec::with_capacity(DOWNLOAD_CHUNK_BYTES);
             while buf.len() < DOWNLOAD_CHUNK_BYTES {
-                let n = (&mut reader)
-                    .take((DOWNLOAD_CHUNK_BYTES - buf.len()) as u64)
-                    .read_to_end(&mut buf)
-                    .await
-                    .map_err(|e| {
-                        tracing::error!(error = %e, "map_store.asset.read_failed");
-                        Status::internal("failed to read asset")
-                    })?;
+                let n =
+                    (&mut reader).take((DOWNLOAD_CHUNK_BYTES - buf.len()) as u64).read_to_end(&mut buf).await.map_err(
+                        |e| {
+                            tracing::error!(error = %e, "map_store.asset.read_failed");
+                            Status::internal("failed to read asset")
+                        },
+                    )?;
                 if n == 0 {
                     break;
                 }
             }
-            if buf.is_empty() {
-                Ok(None)
-            } else {
-                Ok(Some((pb::DownloadMapAssetResponse { chunk: buf }, reader)))
-            }
+            if buf.is_empty() { Ok(None) } else { Ok(Some((pb::DownloadMapAssetResponse { chunk: buf }, reader))) }
         });
         Ok(Box::pin(stream))
     }

@@ -2,13 +2,15 @@
 
 use sim_proto::v1 as pb;
 use sim_store::sites::{LatLng, NewSite, SitePatch, SiteRow};
-use sim_store::structures::{ElementRow, NewElement, NewStructure, StructurePatch, StructureRow, element_name, structure_name};
+use sim_store::structures::{
+    ElementRow, NewElement, NewStructure, StructurePatch, StructureRow, element_name, structure_name,
+};
 use tonic::Request;
 use tracing::instrument;
 
+use crate::Svc;
 use crate::error::{Error, invalid};
 use crate::util::{MAX_LONG_TEXT, MAX_SHORT_TEXT, mask, new_id, page_of, parse, request_id, text, ts};
-use crate::Svc;
 
 fn site_pb(r: SiteRow) -> pb::Site {
     pb::Site {
@@ -89,7 +91,10 @@ impl Svc {
         let pg = page_of(r)?;
         let only = p.require_all_sites().is_err().then(|| p.sites.clone());
         let out = self.store.list_sites(only.as_deref(), &pg).await?;
-        Ok(pb::ListSitesResponse { sites: out.items.into_iter().map(site_pb).collect(), next_page_token: out.next_page_token })
+        Ok(pb::ListSitesResponse {
+            sites: out.items.into_iter().map(site_pb).collect(),
+            next_page_token: out.next_page_token,
+        })
     }
 
     #[instrument(name = "map_store.site.update", skip_all)]
@@ -101,15 +106,24 @@ impl Svc {
         p.require_site(ids[0])?;
         let m = mask(r.update_mask.as_ref(), SITE_FIELDS)?;
         let patch = SitePatch {
-            display_name: m.contains("display_name").then(|| text("site.display_name", &site.display_name, MAX_SHORT_TEXT)).transpose()?,
-            description: m.contains("description").then(|| text("site.description", &site.description, MAX_LONG_TEXT)).transpose()?,
+            display_name: m
+                .contains("display_name")
+                .then(|| text("site.display_name", &site.display_name, MAX_SHORT_TEXT))
+                .transpose()?,
+            description: m
+                .contains("description")
+                .then(|| text("site.description", &site.description, MAX_LONG_TEXT))
+                .transpose()?,
             location: m.contains("location").then(|| latlng(site.location.as_ref())).transpose()?,
         };
         Ok(site_pb(self.store.update_site(ids[0], &patch, site.version).await?))
     }
 
     #[instrument(name = "map_store.site.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_site(&self, req: Request<pb::DeleteSiteRequest>) -> Result<pb::DeleteSiteResponse, Error> {
+    pub(crate) async fn delete_site(
+        &self,
+        req: Request<pb::DeleteSiteRequest>,
+    ) -> Result<pb::DeleteSiteResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites"])?;
         p.require_site(ids[0])?;
@@ -118,7 +132,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.structure.create", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn create_structure(&self, req: Request<pb::CreateStructureRequest>) -> Result<pb::Structure, Error> {
+    pub(crate) async fn create_structure(
+        &self,
+        req: Request<pb::CreateStructureRequest>,
+    ) -> Result<pb::Structure, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites"])?;
@@ -142,7 +159,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.structure.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_structures(&self, req: Request<pb::ListStructuresRequest>) -> Result<pb::ListStructuresResponse, Error> {
+    pub(crate) async fn list_structures(
+        &self,
+        req: Request<pb::ListStructuresRequest>,
+    ) -> Result<pb::ListStructuresResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites"])?;
@@ -155,7 +175,10 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.structure.update", skip_all)]
-    pub(crate) async fn update_structure(&self, req: Request<pb::UpdateStructureRequest>) -> Result<pb::Structure, Error> {
+    pub(crate) async fn update_structure(
+        &self,
+        req: Request<pb::UpdateStructureRequest>,
+    ) -> Result<pb::Structure, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let Some(s) = &r.structure else { return invalid("structure: required") };
@@ -163,15 +186,27 @@ impl Svc {
         p.require_site(ids[0])?;
         let m = mask(r.update_mask.as_ref(), STRUCTURE_FIELDS)?;
         let patch = StructurePatch {
-            display_name: m.contains("display_name").then(|| text("structure.display_name", &s.display_name, MAX_SHORT_TEXT)).transpose()?,
-            structure_type: m.contains("structure_type").then(|| text("structure.structure_type", &s.structure_type, MAX_SHORT_TEXT)).transpose()?,
-            description: m.contains("description").then(|| text("structure.description", &s.description, MAX_LONG_TEXT)).transpose()?,
+            display_name: m
+                .contains("display_name")
+                .then(|| text("structure.display_name", &s.display_name, MAX_SHORT_TEXT))
+                .transpose()?,
+            structure_type: m
+                .contains("structure_type")
+                .then(|| text("structure.structure_type", &s.structure_type, MAX_SHORT_TEXT))
+                .transpose()?,
+            description: m
+                .contains("description")
+                .then(|| text("structure.description", &s.description, MAX_LONG_TEXT))
+                .transpose()?,
         };
         Ok(structure_pb(self.store.update_structure(ids[0], ids[1], &patch, s.version).await?))
     }
 
     #[instrument(name = "map_store.structure.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_structure(&self, req: Request<pb::DeleteStructureRequest>) -> Result<pb::DeleteStructureResponse, Error> {
+    pub(crate) async fn delete_structure(
+        &self,
+        req: Request<pb::DeleteStructureRequest>,
+    ) -> Result<pb::DeleteStructureResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "structures"])?;
         p.require_site(ids[0])?;
@@ -203,17 +238,26 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.element.list", skip_all, fields(parent = %req.get_ref().parent))]
-    pub(crate) async fn list_elements(&self, req: Request<pb::ListElementsRequest>) -> Result<pb::ListElementsResponse, Error> {
+    pub(crate) async fn list_elements(
+        &self,
+        req: Request<pb::ListElementsRequest>,
+    ) -> Result<pb::ListElementsResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let r = req.get_ref();
         let ids = parse("parent", &r.parent, &["sites", "structures"])?;
         p.require_site(ids[0])?;
         let out = self.store.list_elements(ids[0], ids[1], &page_of(r)?).await?;
-        Ok(pb::ListElementsResponse { elements: out.items.into_iter().map(element_pb).collect(), next_page_token: out.next_page_token })
+        Ok(pb::ListElementsResponse {
+            elements: out.items.into_iter().map(element_pb).collect(),
+            next_page_token: out.next_page_token,
+        })
     }
 
     #[instrument(name = "map_store.element.delete", skip_all, fields(name = %req.get_ref().name))]
-    pub(crate) async fn delete_element(&self, req: Request<pb::DeleteElementRequest>) -> Result<pb::DeleteElementResponse, Error> {
+    pub(crate) async fn delete_element(
+        &self,
+        req: Request<pb::DeleteElementRequest>,
+    ) -> Result<pb::DeleteElementResponse, Error> {
         let p = self.verifier.principal(&req)?;
         let ids = parse("name", &req.get_ref().name, &["sites", "structures", "elements"])?;
         p.require_site(ids[0])?;
@@ -221,4 +265,3 @@ impl Svc {
         Ok(pb::DeleteElementResponse {})
     }
 }
-

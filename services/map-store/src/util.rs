@@ -125,7 +125,10 @@ pub fn mask(mask: Option<&prost_types::FieldMask>, allowed: &[&str]) -> Result<B
     let mut out = BTreeSet::new();
     for p in paths {
         if !allowed.contains(&p.as_str()) {
-            return invalid(format!("update_mask: unknown or immutable field {p:?} (updatable: {})", allowed.join(", ")));
+            return invalid(format!(
+                "update_mask: unknown or immutable field {p:?} (updatable: {})",
+                allowed.join(", ")
+            ));
         }
         out.insert(p);
     }

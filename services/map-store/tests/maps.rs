@@ -10,7 +10,11 @@ use sim_proto::v1 as pb;
 use sim_proto::v1::upload_map_asset_request::Payload;
 use tonic::Code;
 
-fn upload_stream(meta: pb::MapAssetMetadata, data: &[u8], chunk: usize) -> impl futures::Stream<Item = pb::UploadMapAssetRequest> + Send + 'static {
+fn upload_stream(
+    meta: pb::MapAssetMetadata,
+    data: &[u8],
+    chunk: usize,
+) -> impl futures::Stream<Item = pb::UploadMapAssetRequest> + Send + 'static {
     let mut msgs = vec![pb::UploadMapAssetRequest { payload: Some(Payload::Metadata(meta)) }];
     msgs.extend(data.chunks(chunk).map(|c| pb::UploadMapAssetRequest { payload: Some(Payload::Chunk(c.to_vec())) }));
     futures::stream::iter(msgs)
@@ -48,16 +52,37 @@ async fn maps_assets_anchors_panoramas_alignments() {
     let m = map(&mut c, "s", "m").await;
     assert_eq!((m.name.as_str(), m.frame.as_str(), m.version), ("sites/s/maps/m", "m_r", 1));
     assert_eq!(
-        code(c.create_map(pb::CreateMapRequest { parent: "sites/s".into(), map: Some(pb::Map { frame: "m".into(), kind: 9, ..Default::default() }), ..Default::default() }).await),
+        code(
+            c.create_map(pb::CreateMapRequest {
+                parent: "sites/s".into(),
+                map: Some(pb::Map { frame: "m".into(), kind: 9, ..Default::default() }),
+                ..Default::default()
+            })
+            .await
+        ),
         Code::InvalidArgument
     );
     assert_eq!(
-        code(c.create_map(pb::CreateMapRequest { parent: "sites/s".into(), map: Some(pb::Map::default()), ..Default::default() }).await),
+        code(
+            c.create_map(pb::CreateMapRequest {
+                parent: "sites/s".into(),
+                map: Some(pb::Map::default()),
+                ..Default::default()
+            })
+            .await
+        ),
         Code::InvalidArgument
     );
     let mut m2 = m.clone();
     m2.bounds = Some(pb::Box3 { frame: "m_r".into(), min: Some(v3(-1.0, -2.0, -3.0)), max: Some(v3(1.0, 2.0, 3.0)) });
-    let m2 = c.update_map(pb::UpdateMapRequest { map: Some(m2), update_mask: Some(FieldMask { paths: vec!["bounds".into()] }) }).await.expect("update map").into_inner();
+    let m2 = c
+        .update_map(pb::UpdateMapRequest {
+            map: Some(m2),
+            update_mask: Some(FieldMask { paths: vec!["bounds".into()] }),
+        })
+        .await
+        .expect("update map")
+        .into_inner();
     assert_eq!(m2.bounds.as_ref().and_then(|b| b.max), Some(v3(1.0, 2.0, 3.0)));
 
     // Upload 2.5 MiB in 300 KiB chunks, download in 1 MiB chunks.
@@ -77,7 +102,11 @@ async fn maps_assets_anchors_panoramas_alignments() {
     // Idempotent retry.
     let again = c.upload_map_asset(upload_stream(meta.clone(), &data, 1 << 20)).await.expect("retry").into_inner();
     assert_eq!(again, asset);
-    let mut stream = c.download_map_asset(pb::DownloadMapAssetRequest { name: asset.name.clone() }).await.expect("download").into_inner();
+    let mut stream = c
+        .download_map_asset(pb::DownloadMapAssetRequest { name: asset.name.clone() })
+        .await
+        .expect("download")
+        .into_inner();
     let mut back = Vec::new();
     let mut chunks = 0;
     while let Some(msg) = stream.next().await {
@@ -92,13 +121,27 @@ async fn maps_assets_anchors_panoramas_alignments() {
     assert_eq!(got.assets, vec![asset.clone()]);
 
     // Checksum and size mismatches are rejected and record nothing.
-    let bad_sha = pb::MapAssetMetadata { asset_id: "bad".into(), request_id: String::new(), sha256: "0".repeat(64), ..meta.clone() };
+    let bad_sha = pb::MapAssetMetadata {
+        asset_id: "bad".into(),
+        request_id: String::new(),
+        sha256: "0".repeat(64),
+        ..meta.clone()
+    };
     let s = c.upload_map_asset(upload_stream(bad_sha, &data, 1 << 20)).await.expect_err("checksum");
     assert_eq!(s.code(), Code::InvalidArgument);
     assert!(s.message().contains("sha256"), "{}", s.message());
-    let bad_size = pb::MapAssetMetadata { asset_id: "bad".into(), request_id: String::new(), size_bytes: 10, sha256: String::new(), ..meta.clone() };
+    let bad_size = pb::MapAssetMetadata {
+        asset_id: "bad".into(),
+        request_id: String::new(),
+        size_bytes: 10,
+        sha256: String::new(),
+        ..meta.clone()
+    };
     assert_eq!(code(c.upload_map_asset(upload_stream(bad_size, &data, 1 << 20)).await), Code::InvalidArgument);
-    assert_eq!(code(c.download_map_asset(pb::DownloadMapAssetRequest { name: "sites/s/maps/m/assets/bad".into() }).await), Code::NotFound);
+    assert_eq!(
+        code(c.download_map_asset(pb::DownloadMapAssetRequest { name: "sites/s/maps/m/assets/bad".into() }).await),
+        Code::NotFound
+    );
     let no_meta = futures::stream::iter(vec![pb::UploadMapAssetRequest { payload: Some(Payload::Chunk(vec![1])) }]);
     assert_eq!(code(c.upload_map_asset(no_meta).await), Code::InvalidArgument);
 
@@ -111,21 +154,40 @@ async fn maps_assets_anchors_panoramas_alignments() {
     let basic = c.get_anchor(pb::GetAnchorRequest { name: a1.name.clone(), view: 0 }).await.expect("get").into_inner();
     assert!(basic.features.is_empty() && basic.global_descriptor.is_empty());
     assert_eq!(basic.reference_pose, a1.reference_pose);
-    let full = c.get_anchor(pb::GetAnchorRequest { name: a1.name.clone(), view: pb::AnchorView::Full as i32 }).await.expect("get").into_inner();
+    let full = c
+        .get_anchor(pb::GetAnchorRequest { name: a1.name.clone(), view: pb::AnchorView::Full as i32 })
+        .await
+        .expect("get")
+        .into_inner();
     assert_eq!(full, a1);
     let near = c
-        .list_anchors(pb::ListAnchorsRequest { parent: "sites/s/maps/m".into(), near: Some(v3(0.0, 0.0, 1.0)), radius_m: 5.5, ..Default::default() })
+        .list_anchors(pb::ListAnchorsRequest {
+            parent: "sites/s/maps/m".into(),
+            near: Some(v3(0.0, 0.0, 1.0)),
+            radius_m: 5.5,
+            ..Default::default()
+        })
         .await
         .expect("near")
         .into_inner();
-    assert_eq!(near.anchors.iter().map(|a| a.name.rsplit('/').next().unwrap_or_default()).collect::<Vec<_>>(), vec!["a1", "a2"]);
+    assert_eq!(
+        near.anchors.iter().map(|a| a.name.rsplit('/').next().unwrap_or_default()).collect::<Vec<_>>(),
+        vec!["a1", "a2"]
+    );
     let mut bad = pb::CreateAnchorRecordRequest {
         parent: "sites/s/maps/m".into(),
-        anchor: Some(pb::Anchor { reference_pose: Some(pose("c_r", "m_r", [0.0; 3])), camera: Some(camera()), ..Default::default() }),
+        anchor: Some(pb::Anchor {
+            reference_pose: Some(pose("c_r", "m_r", [0.0; 3])),
+            camera: Some(camera()),
+            ..Default::default()
+        }),
         ..Default::default()
     };
     if let Some(a) = bad.anchor.as_mut() {
-        a.reference_pose = Some(pb::RigidTransform { rotation: Some(pb::Quaternion { w: 1.1, x: 0.0, y: 0.0, z: 0.0 }), ..pose("c_r", "m_r", [0.0; 3]) });
+        a.reference_pose = Some(pb::RigidTransform {
+            rotation: Some(pb::Quaternion { w: 1.1, x: 0.0, y: 0.0, z: 0.0 }),
+            ..pose("c_r", "m_r", [0.0; 3])
+        });
     }
     let s = c.create_anchor_record(bad.clone()).await.expect_err("non-unit quaternion");
     assert_eq!(s.code(), Code::InvalidArgument);
@@ -142,13 +204,21 @@ async fn maps_assets_anchors_panoramas_alignments() {
     let mut moved = a1.clone();
     moved.reference_pose = Some(pose("c_r", "m_r", [100.0, 0.0, 0.0]));
     let moved = c
-        .update_anchor(pb::UpdateAnchorRequest { anchor: Some(moved), update_mask: Some(FieldMask { paths: vec!["reference_pose".into()] }) })
+        .update_anchor(pb::UpdateAnchorRequest {
+            anchor: Some(moved),
+            update_mask: Some(FieldMask { paths: vec!["reference_pose".into()] }),
+        })
         .await
         .expect("update anchor")
         .into_inner();
     assert_eq!((moved.version, moved.features.clone()), (2, vec![1, 2, 3, 4]));
     let near = c
-        .list_anchors(pb::ListAnchorsRequest { parent: "sites/s/maps/m".into(), near: Some(v3(100.0, 0.0, 0.0)), radius_m: 1.0, ..Default::default() })
+        .list_anchors(pb::ListAnchorsRequest {
+            parent: "sites/s/maps/m".into(),
+            near: Some(v3(100.0, 0.0, 0.0)),
+            radius_m: 1.0,
+            ..Default::default()
+        })
         .await
         .expect("near")
         .into_inner();
@@ -171,10 +241,19 @@ async fn maps_assets_anchors_panoramas_alignments() {
         .await
         .expect("panorama")
         .into_inner();
-    assert_eq!(c.get_panorama(pb::GetPanoramaRequest { name: pano.name.clone() }).await.expect("get").into_inner(), pano);
-    let panos = c.list_panoramas(pb::ListPanoramasRequest { parent: "sites/s/maps/m".into(), ..Default::default() }).await.expect("list").into_inner();
+    assert_eq!(
+        c.get_panorama(pb::GetPanoramaRequest { name: pano.name.clone() }).await.expect("get").into_inner(),
+        pano
+    );
+    let panos = c
+        .list_panoramas(pb::ListPanoramasRequest { parent: "sites/s/maps/m".into(), ..Default::default() })
+        .await
+        .expect("list")
+        .into_inner();
     assert_eq!(panos.panoramas, vec![pano.clone()]);
-    c.delete_panorama(pb::DeletePanoramaRequest { name: pano.name.clone(), version: 0 }).await.expect("delete panorama");
+    c.delete_panorama(pb::DeletePanoramaRequest { name: pano.name.clone(), version: 0 })
+        .await
+        .expect("delete panorama");
 
     // Alignments and the "used anchor X" filter.
     let alignment = |id: &str, anchors: &[&str], device: &str| pb::CreateAlignmentRequest {
@@ -186,7 +265,11 @@ async fn maps_assets_anchors_panoramas_alignments() {
             query_local_pose: Some(pose("c_q", "m_q", [0.0, 0.0, 1.0])),
             observations: anchors
                 .iter()
-                .map(|a| pb::AnchorObservation { anchor: format!("sites/s/maps/m/anchors/{a}"), query_in_anchor: Some(pose("c_q", "c_r", [0.1, 0.0, 0.0])), inlier_count: 50 })
+                .map(|a| pb::AnchorObservation {
+                    anchor: format!("sites/s/maps/m/anchors/{a}"),
+                    query_in_anchor: Some(pose("c_q", "c_r", [0.1, 0.0, 0.0])),
+                    inlier_count: 50,
+                })
                 .collect(),
             inlier_count: 100,
             reprojection_rms_px: 1.25,
@@ -200,27 +283,46 @@ async fn maps_assets_anchors_panoramas_alignments() {
     assert_eq!(al1.observations[1].anchor, "sites/s/maps/m/anchors/a2");
     c.create_alignment(alignment("al2", &["a3"], "hololens-2")).await.expect("alignment");
     assert_eq!(code(c.create_alignment(alignment("al3", &["missing"], "x")).await), Code::NotFound);
-    assert_eq!(c.get_alignment(pb::GetAlignmentRequest { name: al1.name.clone() }).await.expect("get").into_inner(), al1);
+    assert_eq!(
+        c.get_alignment(pb::GetAlignmentRequest { name: al1.name.clone() }).await.expect("get").into_inner(),
+        al1
+    );
     let used = c
-        .list_alignments(pb::ListAlignmentsRequest { parent: "sites/s".into(), anchor: "sites/s/maps/m/anchors/a3".into(), ..Default::default() })
+        .list_alignments(pb::ListAlignmentsRequest {
+            parent: "sites/s".into(),
+            anchor: "sites/s/maps/m/anchors/a3".into(),
+            ..Default::default()
+        })
         .await
         .expect("list")
         .into_inner();
     assert_eq!(used.alignments.iter().map(|a| a.name.as_str()).collect::<Vec<_>>(), vec!["sites/s/alignments/al2"]);
     let by_device = c
-        .list_alignments(pb::ListAlignmentsRequest { parent: "sites/s".into(), device_id: "hololens-1".into(), ..Default::default() })
+        .list_alignments(pb::ListAlignmentsRequest {
+            parent: "sites/s".into(),
+            device_id: "hololens-1".into(),
+            ..Default::default()
+        })
         .await
         .expect("list")
         .into_inner();
     assert_eq!(by_device.alignments, vec![al1.clone()]);
 
     // Delete anchor with a stale version, then for real; map delete cascades.
-    assert_eq!(code(c.delete_anchor(pb::DeleteAnchorRequest { name: "sites/s/maps/m/anchors/a2".into(), version: 5 }).await), Code::Aborted);
-    c.delete_anchor(pb::DeleteAnchorRequest { name: "sites/s/maps/m/anchors/a2".into(), version: 1 }).await.expect("delete anchor");
+    assert_eq!(
+        code(c.delete_anchor(pb::DeleteAnchorRequest { name: "sites/s/maps/m/anchors/a2".into(), version: 5 }).await),
+        Code::Aborted
+    );
+    c.delete_anchor(pb::DeleteAnchorRequest { name: "sites/s/maps/m/anchors/a2".into(), version: 1 })
+        .await
+        .expect("delete anchor");
     c.delete_map(pb::DeleteMapRequest { name: m.name.clone(), version: 0 }).await.expect("delete map");
     assert_eq!(code(c.get_anchor(pb::GetAnchorRequest { name: a1.name.clone(), view: 0 }).await), Code::NotFound);
     assert_eq!(code(c.get_alignment(pb::GetAlignmentRequest { name: al1.name.clone() }).await), Code::NotFound);
-    assert_eq!(code(c.download_map_asset(pb::DownloadMapAssetRequest { name: asset.name.clone() }).await), Code::NotFound);
+    assert_eq!(
+        code(c.download_map_asset(pb::DownloadMapAssetRequest { name: asset.name.clone() }).await),
+        Code::NotFound
+    );
 
     h.stop().await;
 }

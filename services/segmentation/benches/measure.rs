@@ -91,12 +91,15 @@ fn area_vs_distance() -> Vec<Row> {
     let mut rows = Vec::new();
     for &d in &DISTANCES {
         let pose = fronto_parallel_pose(&w.spalling.frame.origin, &w.spalling.normal, d).expect("pose");
-        let exact = render_pinhole(&w.scene, &cam, &pose, &RenderOptions { lighting: false, ..RenderOptions::default() });
+        let exact =
+            render_pinhole(&w.scene, &cam, &pose, &RenderOptions { lighting: false, ..RenderOptions::default() });
         let mask = exact.mask_of(w.spalling.surface_id);
         let contour = common::pixel_contour(&mask, cam.width as usize, cam.height as usize);
-        let true_px: Vec<Point2<f64>> = w.spalling.boundary_world.iter().filter_map(|p| project_world(&cam, &pose, p)).collect();
+        let true_px: Vec<Point2<f64>> =
+            w.spalling.boundary_world.iter().filter_map(|p| project_world(&cam, &pose, p)).collect();
         let pc = PosedCamera::new(cam, pose);
-        let (mut te, mut tb, mut ce, mut cb, mut sig, mut rms, mut misses, mut tris, mut gsd) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0);
+        let (mut te, mut tb, mut ce, mut cb, mut sig, mut rms, mut misses, mut tris, mut gsd) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0);
         for seed in 0..TRIALS {
             let mut noisy = exact.clone();
             add_depth_noise(&mut noisy, SIGMA_M, 1000 + seed);
@@ -186,14 +189,28 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return; // `cargo bench -- --list` / `cargo test --benches`
     }
-    println!("(a) area error vs working distance: depth noise σ = {} cm, mesh stride {STRIDE} px, {TRIALS} trials", SIGMA_M * 100.0);
+    println!(
+        "(a) area error vs working distance: depth noise σ = {} cm, mesh stride {STRIDE} px, {TRIALS} trials",
+        SIGMA_M * 100.0
+    );
     println!("    thesis Table 3.2 (HoloLens 2 field test): 4.2% at ~1 m, 8.9% at ~5 m");
-    println!("    dist_m  gsd_mm  |err|_truth%  bias_truth%  |err|_contour%  bias_contour%  pred_sigma%  plane_rms_mm  misses  mesh_tris");
+    println!(
+        "    dist_m  gsd_mm  |err|_truth%  bias_truth%  |err|_contour%  bias_contour%  pred_sigma%  plane_rms_mm  misses  mesh_tris"
+    );
     let rows = area_vs_distance();
     for r in &rows {
         println!(
             "    {:>6.1}  {:>6.2}  {:>12.3}  {:>11.3}  {:>14.3}  {:>13.3}  {:>11.3}  {:>12.2}  {:>6}  {:>9}",
-            r.distance, r.gsd_mm, r.truth_err, r.truth_bias, r.contour_err, r.contour_bias, r.sigma_pct, r.rms_mm, r.misses, r.triangles
+            r.distance,
+            r.gsd_mm,
+            r.truth_err,
+            r.truth_bias,
+            r.contour_err,
+            r.contour_bias,
+            r.sigma_pct,
+            r.rms_mm,
+            r.misses,
+            r.triangles
         );
     }
     let s = raycast_speed();

@@ -86,7 +86,9 @@ pub fn build(config: &Config, verifier: Verifier) -> SimServer {
 /// Runs the service until SIGINT/SIGTERM.
 pub async fn run(config: Config) -> anyhow::Result<()> {
     sim_kit::telemetry::init(config.server.log_format(), &config.server.log_filter);
-    segment::Backends::new(&config.backend, config.model_manifest.clone()).check_default().map_err(anyhow::Error::msg)?;
+    segment::Backends::new(&config.backend, config.model_manifest.clone())
+        .check_default()
+        .map_err(anyhow::Error::msg)?;
     let verifier = Verifier::new(config.server.internal_secret_bytes());
     let (listener, _) = sim_kit::server::bind(&config.listen).await?;
     build(&config, verifier).serve(listener, sim_kit::server::shutdown_on_signal()).await?;

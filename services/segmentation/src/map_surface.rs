@@ -21,9 +21,9 @@ use sim_geometry::bvh::Bvh;
 use sim_proto::v1 as pb;
 use tonic::metadata::MetadataMap;
 
+use crate::Error;
 use crate::measure::ply::parse_ply;
 use crate::store::MapStore;
-use crate::Error;
 
 /// Media types accepted as a PLY mesh asset.
 pub const PLY_MEDIA_TYPES: &[&str] = &["application/vnd.ply", "application/ply", "model/ply"];
@@ -62,7 +62,8 @@ pub struct MapSurfaces {
 
 /// The mesh asset of `map` (see the module docs for the rule).
 pub fn mesh_asset(map: &pb::Map) -> Result<&pb::MapAsset, Error> {
-    let ply: Vec<&pb::MapAsset> = map.assets.iter().filter(|a| PLY_MEDIA_TYPES.contains(&a.media_type.as_str())).collect();
+    let ply: Vec<&pb::MapAsset> =
+        map.assets.iter().filter(|a| PLY_MEDIA_TYPES.contains(&a.media_type.as_str())).collect();
     if let Some(a) = ply.iter().find(|a| a.name.rsplit('/').next() == Some(PREFERRED_ASSET_ID)) {
         return Ok(a);
     }
@@ -111,7 +112,12 @@ impl MapSurfaces {
     pub async fn load(&self, store: &MapStore, incoming: &MetadataMap, name: &str) -> Result<MapSurface, Error> {
         let map = store.get_map(incoming, name).await?;
         let asset = mesh_asset(&map)?;
-        let key = Key { map: map.name.clone(), version: map.version, asset: asset.name.clone(), sha256: asset.sha256.clone() };
+        let key = Key {
+            map: map.name.clone(),
+            version: map.version,
+            asset: asset.name.clone(),
+            sha256: asset.sha256.clone(),
+        };
         if let Some(bvh) = self.lookup(&key) {
             return Ok(MapSurface { bvh, frame: map.frame.clone(), asset: asset.name.clone(), cached: true });
         }
@@ -161,7 +167,9 @@ mod tests {
         assert!(matches!(mesh_asset(&map), Err(Error::MapNoMesh { .. })));
         map.assets = vec![asset("photo", "image/png", 5)];
         match mesh_asset(&map) {
-            Err(Error::MapNoMesh { assets, .. }) => assert_eq!(assets, vec!["sites/s/maps/m/assets/photo (image/png)".to_string()]),
+            Err(Error::MapNoMesh { assets, .. }) => {
+                assert_eq!(assets, vec!["sites/s/maps/m/assets/photo (image/png)".to_string()])
+            }
             other => panic!("{other:?}"),
         }
         map.assets.push(asset("old", "application/vnd.ply", 1));

@@ -7,12 +7,18 @@ use sim_kit::convert::point3_to_pb;
 use sim_kit::service_error::InvalidRequest;
 use sim_proto::v1 as pb;
 
-use crate::measure::{AreaMeasurement, crack::CrackMeasurement, plane_equation};
 use crate::Error;
+use crate::measure::{AreaMeasurement, crack::CrackMeasurement, plane_equation};
 
 /// Intrinsics (already validated by `convert::pinhole`) as a camera model.
 pub fn camera(k: &pb::PinholeIntrinsics) -> PinholeCamera {
-    let d = k.distortion.as_ref().map_or(Distortion::NONE, |d| Distortion { k1: d.k1, k2: d.k2, p1: d.p1, p2: d.p2, k3: d.k3 });
+    let d = k.distortion.as_ref().map_or(Distortion::NONE, |d| Distortion {
+        k1: d.k1,
+        k2: d.k2,
+        p1: d.p1,
+        p2: d.p2,
+        k3: d.k3,
+    });
     PinholeCamera { fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy, width: k.width, height: k.height, distortion: d }
 }
 
@@ -42,7 +48,11 @@ fn ring3(points: &[Point3<f64>]) -> pb::Ring3 {
 
 /// The 3D boundary as a `Polygon3` in `frame`.
 pub fn polygon3(m: &AreaMeasurement, frame: &str) -> pb::Polygon3 {
-    pb::Polygon3 { frame: frame.into(), exterior: Some(ring3(&m.exterior)), holes: m.holes.iter().map(|h| ring3(h)).collect() }
+    pb::Polygon3 {
+        frame: frame.into(),
+        exterior: Some(ring3(&m.exterior)),
+        holes: m.holes.iter().map(|h| ring3(h)).collect(),
+    }
 }
 
 /// Fills a `MeasureResponse` (rays of the crack pass are added to the totals).
@@ -61,7 +71,11 @@ pub fn response(m: &AreaMeasurement, crack: Option<&CrackMeasurement>, frame: &s
         area_uncertainty_m2: m.area_uncertainty_m2,
         rays_total: clamp(m.rays_total + extra_total),
         rays_missed: clamp(m.rays_missed + extra_missed),
-        crack: crack.map(|c| pb::CrackMeasure { length_m: c.length_m, max_width_mm: c.max_width_mm, mean_width_mm: c.mean_width_mm }),
+        crack: crack.map(|c| pb::CrackMeasure {
+            length_m: c.length_m,
+            max_width_mm: c.max_width_mm,
+            mean_width_mm: c.mean_width_mm,
+        }),
         annotation: None,
         surface_area_m2: m.surface_area_m2,
     }

@@ -14,8 +14,8 @@ use sim_geometry::bvh::Bvh;
 use crate::map_surface::MapSurfaces;
 use crate::measure::crack::{CrackMeasurement, decode_mask, measure_crack};
 use crate::measure::{AreaMeasurement, BvhCache, PosedCamera, measure_area};
-use crate::store::MapStore;
 use crate::segment::{self, Backends};
+use crate::store::MapStore;
 use crate::{Config, Error, proto_conv, validate};
 
 /// BVHs kept for meshes that are sent again (a headset resends its spatial mesh).
@@ -69,7 +69,13 @@ struct Loaded {
 }
 
 /// The CPU part of `Measure` (runs on the blocking pool).
-fn compute(cache: &BvhCache, r: &pb::MeasureRequest, loaded: Option<Loaded>, max_bytes: usize, max_pixels: u64) -> Result<Measured, Error> {
+fn compute(
+    cache: &BvhCache,
+    r: &pb::MeasureRequest,
+    loaded: Option<Loaded>,
+    max_bytes: usize,
+    max_pixels: u64,
+) -> Result<Measured, Error> {
     let intrinsics = convert::pinhole("camera", r.camera.as_ref())?;
     let pose = convert::rigid("camera_pose", r.camera_pose.as_ref())?;
     let kind = convert::enum_value::<pb::MeasureKind>("kind", r.kind, true)?;
@@ -94,7 +100,9 @@ fn compute(cache: &BvhCache, r: &pb::MeasureRequest, loaded: Option<Loaded>, max
             }
             l.bvh
         }
-        (Some(pb::measure_request::Surface::Map(_)), None) => return Err(Error::Internal("map surface not loaded".into())),
+        (Some(pb::measure_request::Surface::Map(_)), None) => {
+            return Err(Error::Internal("map surface not loaded".into()));
+        }
         (None, _) => return Err(InvalidRequest::Other("surface: give a mesh or a map".into()).into()),
     };
     let camera = proto_conv::camera(&intrinsics);
@@ -121,9 +129,10 @@ impl SegmentationService for Segmentation {
         let r = req.into_inner();
         let (backends, images, max_pixels) = (self.backends.clone(), self.images.clone(), self.max_image_pixels);
         let span = tracing::Span::current();
-        let resp = tokio::task::spawn_blocking(move || span.in_scope(|| segment::compute(&backends, &images, &r, max_pixels)))
-            .await
-            .map_err(|e| Status::internal(format!("segmentation task failed: {e}")))??;
+        let resp =
+            tokio::task::spawn_blocking(move || span.in_scope(|| segment::compute(&backends, &images, &r, max_pixels)))
+                .await
+                .map_err(|e| Status::internal(format!("segmentation task failed: {e}")))??;
         tracing::info!(
             backend = %resp.backend,
             regions = resp.regions.len(),
@@ -150,11 +159,13 @@ impl SegmentationService for Segmentation {
             }
             _ => None,
         };
-        let (cache, job, max_bytes, max_pixels) = (self.bvh_cache.clone(), r.clone(), self.max_bytes, self.max_image_pixels);
+        let (cache, job, max_bytes, max_pixels) =
+            (self.bvh_cache.clone(), r.clone(), self.max_bytes, self.max_image_pixels);
         let span = tracing::Span::current();
-        let measured = tokio::task::spawn_blocking(move || span.in_scope(|| compute(&cache, &job, loaded, max_bytes, max_pixels)))
-            .await
-            .map_err(|e| Status::internal(format!("measurement task failed: {e}")))??;
+        let measured =
+            tokio::task::spawn_blocking(move || span.in_scope(|| compute(&cache, &job, loaded, max_bytes, max_pixels)))
+                .await
+                .map_err(|e| Status::internal(format!("measurement task failed: {e}")))??;
         tracing::info!(
             area_m2 = measured.area.area_m2,
             rays_total = measured.area.rays_total,
@@ -166,7 +177,8 @@ impl SegmentationService for Segmentation {
         let mut resp = proto_conv::response(&measured.area, measured.crack.as_ref(), &measured.frame);
         if !r.annotation_parent.is_empty() {
             let mut a = r.annotation.clone().unwrap_or_default();
-            a.geometry = Some(pb::annotation::Geometry::Boundary(proto_conv::polygon3(&measured.area, &measured.frame)));
+            a.geometry =
+                Some(pb::annotation::Geometry::Boundary(proto_conv::polygon3(&measured.area, &measured.frame)));
             a.area_m2 = measured.area.area_m2;
             if let Some(c) = &measured.crack {
                 a.length_m = c.length_m;

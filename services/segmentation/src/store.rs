@@ -6,9 +6,9 @@
 use sim_kit::principal::{PRINCIPAL_HEADER, SIGNATURE_HEADER};
 use sim_proto::v1 as pb;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
+use tonic::Request;
 use tonic::metadata::MetadataMap;
 use tonic::transport::{Channel, Endpoint};
-use tonic::Request;
 use tracing::Instrument as _;
 
 use crate::Error;

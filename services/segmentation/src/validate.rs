@@ -95,7 +95,8 @@ pub fn measure(r: &pb::MeasureRequest) -> Result<Option<String>, Error> {
         None => return Err(invalid("surface: give a mesh or a map".into())),
     }
     if !r.annotation_parent.is_empty() {
-        let s = names::parse("annotation_parent", &r.annotation_parent, &["sites", "inspections"], false)?[0].to_string();
+        let s =
+            names::parse("annotation_parent", &r.annotation_parent, &["sites", "inspections"], false)?[0].to_string();
         if site.as_ref().is_some_and(|x| *x != s) {
             return Err(invalid("annotation_parent: must be in the same site as map".into()));
         }

@@ -63,17 +63,31 @@ macro_rules! unimplemented_rpcs {
 impl MapStoreService for FakeStore {
     type DownloadMapAssetStream = futures::stream::Empty<Result<pb::DownloadMapAssetResponse, Status>>;
 
-    async fn create_annotation(&self, r: Request<pb::CreateAnnotationRequest>) -> Result<Response<pb::Annotation>, Status> {
+    async fn create_annotation(
+        &self,
+        r: Request<pb::CreateAnnotationRequest>,
+    ) -> Result<Response<pb::Annotation>, Status> {
         let p = self.verifier.principal(&r)?;
         let req = r.into_inner();
-        let a = pb::Annotation { name: format!("{}/annotations/a1", req.parent), author: p.subject.clone(), version: 1, ..req.annotation.clone().unwrap_or_default() };
+        let a = pb::Annotation {
+            name: format!("{}/annotations/a1", req.parent),
+            author: p.subject.clone(),
+            version: 1,
+            ..req.annotation.clone().unwrap_or_default()
+        };
         self.created.lock().unwrap_or_else(|e| e.into_inner()).push((p.subject, req));
         Ok(Response::new(a))
     }
-    async fn upload_map_asset(&self, _r: Request<Streaming<pb::UploadMapAssetRequest>>) -> Result<Response<pb::MapAsset>, Status> {
+    async fn upload_map_asset(
+        &self,
+        _r: Request<Streaming<pb::UploadMapAssetRequest>>,
+    ) -> Result<Response<pb::MapAsset>, Status> {
         Err(Status::unimplemented("upload"))
     }
-    async fn download_map_asset(&self, _r: Request<pb::DownloadMapAssetRequest>) -> Result<Response<Self::DownloadMapAssetStream>, Status> {
+    async fn download_map_asset(
+        &self,
+        _r: Request<pb::DownloadMapAssetRequest>,
+    ) -> Result<Response<Self::DownloadMapAssetStream>, Status> {
         Err(Status::unimplemented("download"))
     }
     unimplemented_rpcs! {
@@ -127,7 +141,12 @@ impl Harness {
     }
 
     fn client(&self, sites: &[&str]) -> Client {
-        let p = Principal { subject: "tokens/t1".into(), role: Role::Inspector, sites: sites.iter().map(|s| s.to_string()).collect(), issued_at: 0 };
+        let p = Principal {
+            subject: "tokens/t1".into(),
+            role: Role::Inspector,
+            sites: sites.iter().map(|s| s.to_string()).collect(),
+            issued_at: 0,
+        };
         SegmentationServiceClient::with_interceptor(self.channel.clone(), Sign(Some(p)))
     }
 }
@@ -137,8 +156,18 @@ fn request() -> pb::MeasureRequest {
     let pt = |x: f64, y: f64| pb::Point2 { x, y };
     pb::MeasureRequest {
         // 100 px at 2 m with f = 500 px is 0.4 m: area 0.16 m².
-        boundary: Some(pb::Polygon2 { points: vec![pt(270.0, 190.0), pt(370.0, 190.0), pt(370.0, 290.0), pt(270.0, 290.0)] }),
-        camera: Some(pb::PinholeIntrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0, width: 640, height: 480, distortion: None }),
+        boundary: Some(pb::Polygon2 {
+            points: vec![pt(270.0, 190.0), pt(370.0, 190.0), pt(370.0, 290.0), pt(270.0, 290.0)],
+        }),
+        camera: Some(pb::PinholeIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 320.0,
+            cy: 240.0,
+            width: 640,
+            height: 480,
+            distortion: None,
+        }),
         camera_pose: Some(sim_kit::convert::rigid_to_pb("c_q", "m_q", &nalgebra::Isometry3::identity())),
         surface: Some(pb::measure_request::Surface::Mesh(pb::Mesh {
             frame: "m_q".into(),
@@ -217,7 +246,8 @@ async fn measure_stores_the_annotation_as_the_caller() {
     let mut c = h.client(&["s1"]);
     let mut r = request();
     r.annotation_parent = "sites/s1/inspections/i1".into();
-    r.annotation = Some(pb::Annotation { notes: "spalling near bearing".into(), condition_state: 3, ..Default::default() });
+    r.annotation =
+        Some(pb::Annotation { notes: "spalling near bearing".into(), condition_state: 3, ..Default::default() });
     r.request_id = "req-42".into();
     let resp = c.measure(r).await.expect("measure").into_inner();
     let a = resp.annotation.expect("stored annotation");
@@ -226,7 +256,9 @@ async fn measure_stores_the_annotation_as_the_caller() {
     assert!((a.area_m2 - 0.16).abs() < 1e-9);
     assert_eq!((a.notes.as_str(), a.condition_state), ("spalling near bearing", 3));
     match a.geometry {
-        Some(pb::annotation::Geometry::Boundary(p)) => assert_eq!((p.frame.as_str(), p.exterior.map(|e| e.points.len())), ("m_q", Some(4))),
+        Some(pb::annotation::Geometry::Boundary(p)) => {
+            assert_eq!((p.frame.as_str(), p.exterior.map(|e| e.points.len())), ("m_q", Some(4)))
+        }
         other => panic!("geometry {other:?}"),
     }
     let created = h.store.created.lock().unwrap_or_else(|e| e.into_inner()).clone();

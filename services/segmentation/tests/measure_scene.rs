@@ -43,7 +43,11 @@ fn true_boundary_fronto_parallel_and_oblique_within_1_percent() {
     let (w, bvh) = wall();
     for (name, pose, distorted) in [
         ("fronto 2 m", fronto_parallel_pose(&w.spalling.frame.origin, &w.spalling.normal, 2.0).expect("pose"), false),
-        ("fronto 2 m distorted", fronto_parallel_pose(&w.spalling.frame.origin, &w.spalling.normal, 2.0).expect("pose"), true),
+        (
+            "fronto 2 m distorted",
+            fronto_parallel_pose(&w.spalling.frame.origin, &w.spalling.normal, 2.0).expect("pose"),
+            true,
+        ),
         ("oblique 50° 3 m distorted", oblique_pose(&w, 3.0, 50.0), true),
     ] {
         let cam = camera(distorted);
@@ -73,7 +77,13 @@ fn rendered_mask_contour_within_a_few_percent() {
         assert!((common::polygon_area_px(&ring) - count).abs() < 1e-6, "corner contour encloses the pixels");
         let m = measure_area(&bvh, &PosedCamera::new(cam, pose), &ring, &[]).expect("measures");
         let err = (m.area_m2 - w.spalling.area_m2).abs() / w.spalling.area_m2;
-        eprintln!("contour {name}: {} vs {} m² ({:.3}%), sigma {:.5}", m.area_m2, w.spalling.area_m2, 100.0 * err, m.area_uncertainty_m2);
+        eprintln!(
+            "contour {name}: {} vs {} m² ({:.3}%), sigma {:.5}",
+            m.area_m2,
+            w.spalling.area_m2,
+            100.0 * err,
+            m.area_uncertainty_m2
+        );
         assert!(err < 0.03, "{name}: {} vs {} ({:.3}%)", m.area_m2, w.spalling.area_m2, 100.0 * err);
         assert!(m.area_m2 - w.spalling.area_m2 < 3.0 * m.area_uncertainty_m2 + 1e-9, "{name}: within 3 sigma");
     }

@@ -109,7 +109,15 @@ fn disk_request(seeds: Vec<pb::Seed>) -> pb::SegmentRequest {
 /// f = 100 px, the camera at (1, 0, 0) of "m_r" looking along +z: (1, 0, 2) is the disk centre.
 fn projection(seed_frame_to_map: Option<pb::RigidTransform>) -> Option<pb::SeedProjection> {
     Some(pb::SeedProjection {
-        camera: Some(pb::PinholeIntrinsics { fx: 100.0, fy: 100.0, cx: 80.0, cy: 60.0, width: W, height: H, distortion: None }),
+        camera: Some(pb::PinholeIntrinsics {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 80.0,
+            cy: 60.0,
+            width: W,
+            height: H,
+            distortion: None,
+        }),
         camera_pose: Some(rigid_to_pb("c_r", "m_r", &Isometry3::translation(1.0, 0.0, 0.0))),
         seed_frame_to_map,
     })
@@ -118,7 +126,11 @@ fn projection(seed_frame_to_map: Option<pb::RigidTransform>) -> Option<pb::SeedP
 #[tokio::test]
 async fn pixel_seeds_then_refinement() {
     let (mut c, stop) = start(sim_segmentation::Config::default()).await;
-    let r = c.segment(disk_request(vec![pixel_seed(80.0, 60.0, true), pixel_seed(5.0, 5.0, false)])).await.expect("segment").into_inner();
+    let r = c
+        .segment(disk_request(vec![pixel_seed(80.0, 60.0, true), pixel_seed(5.0, 5.0, false)]))
+        .await
+        .expect("segment")
+        .into_inner();
     assert_eq!(r.backend, "geo-grabcut");
     let mask = decode_mask_png(&r.mask.as_ref().expect("mask").data).expect("mask png");
     assert!(iou(&mask) > 0.9, "IoU {}", iou(&mask));
@@ -130,7 +142,8 @@ async fn pixel_seeds_then_refinement() {
     assert!((area - std::f64::consts::PI * 900.0).abs() < 0.15 * 2827.0, "area {area}");
     assert!(region.exterior.as_ref().is_some_and(|e| e.points.len() >= 8));
     // Round 2: one more click, the previous mask, another backend, coarser boundary.
-    let mut req = disk_request(vec![pixel_seed(80.0, 60.0, true), pixel_seed(5.0, 5.0, false), pixel_seed(100.0, 60.0, true)]);
+    let mut req =
+        disk_request(vec![pixel_seed(80.0, 60.0, true), pixel_seed(5.0, 5.0, false), pixel_seed(100.0, 60.0, true)]);
     req.previous_mask = r.mask.clone();
     req.backend = "geo-grabcut-accurate".into();
     req.simplify_tolerance_px = 3.0;
@@ -147,15 +160,22 @@ async fn pixel_seeds_then_refinement() {
 #[tokio::test]
 async fn three_d_seeds_and_the_hmci_alignment() {
     let (mut c, stop) = start(sim_segmentation::Config::default()).await;
-    let mut req = disk_request(vec![point_seed(1.0, 0.0, 2.0, true), point_seed(1.0, 0.0, -2.0, true), point_seed(9.0, 0.0, 2.0, false)]);
+    let mut req = disk_request(vec![
+        point_seed(1.0, 0.0, 2.0, true),
+        point_seed(1.0, 0.0, -2.0, true),
+        point_seed(9.0, 0.0, 2.0, false),
+    ]);
     req.projection = projection(None);
     let r = c.segment(req).await.expect("segment").into_inner();
     assert_eq!(r.seed_pixels, vec![pb::Point2 { x: 80.0, y: 60.0 }]);
     let reasons: Vec<_> = r.rejected_seeds.iter().map(|s| (s.index, s.reason, s.pixel.clone())).collect();
-    assert_eq!(reasons, vec![
-        (1, pb::SeedRejection::BehindCamera as i32, None),
-        (2, pb::SeedRejection::OutsideImage as i32, Some(pb::Point2 { x: 480.0, y: 60.0 })),
-    ]);
+    assert_eq!(
+        reasons,
+        vec![
+            (1, pb::SeedRejection::BehindCamera as i32, None),
+            (2, pb::SeedRejection::OutsideImage as i32, Some(pb::Point2 { x: 480.0, y: 60.0 })),
+        ]
+    );
     let mask = decode_mask_png(&r.mask.as_ref().expect("mask").data).expect("mask png");
     assert!(iou(&mask) > 0.9, "IoU {}", iou(&mask));
     // HMCI: the seed is in the headset's map m_q; T_{m_q}^{m_r} moves it by +0.5 m in x.
@@ -184,7 +204,8 @@ async fn bad_input_is_typed() {
     let mut config = sim_segmentation::Config::default();
     config.max_image_pixels = 100_000;
     let (mut c, stop) = start(config).await;
-    let code = |r: Result<tonic::Response<pb::SegmentResponse>, Status>| r.map(|_| Code::Ok).unwrap_or_else(|e| e.code());
+    let code =
+        |r: Result<tonic::Response<pb::SegmentResponse>, Status>| r.map(|_| Code::Ok).unwrap_or_else(|e| e.code());
     // Corrupt image: a PNG header with garbage after it.
     let mut bad = disk_png();
     bad.truncate(60);
@@ -204,10 +225,17 @@ async fn bad_input_is_typed() {
     assert_eq!(code(c.segment(disk_request(vec![])).await), Code::InvalidArgument);
     assert_eq!(code(c.segment(disk_request(vec![pixel_seed(80.0, 60.0, false)])).await), Code::InvalidArgument);
     // Out-of-range seeds are reported; if no positive is left the call fails naming them.
-    let r = c.segment(disk_request(vec![pixel_seed(80.0, 60.0, true), pixel_seed(500.0, 5.0, false)])).await.expect("one rejected").into_inner();
+    let r = c
+        .segment(disk_request(vec![pixel_seed(80.0, 60.0, true), pixel_seed(500.0, 5.0, false)]))
+        .await
+        .expect("one rejected")
+        .into_inner();
     assert_eq!(r.rejected_seeds.len(), 1);
     assert_eq!((r.rejected_seeds[0].index, r.rejected_seeds[0].reason), (1, pb::SeedRejection::OutsideImage as i32));
-    let e = c.segment(disk_request(vec![pixel_seed(-3.0, 60.0, true), pixel_seed(80.0, 60.0, false)])).await.expect_err("none left");
+    let e = c
+        .segment(disk_request(vec![pixel_seed(-3.0, 60.0, true), pixel_seed(80.0, 60.0, false)]))
+        .await
+        .expect_err("none left");
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().contains("seeds[0] outside the 160x120 image at (-3.0, 60.0)"), "{}", e.message());
     // Seeds outside the ROI.
@@ -252,7 +280,11 @@ async fn huge_header_is_rejected_without_decoding() {
 #[tokio::test]
 async fn one_pixel_image() {
     let (mut c, stop) = start(sim_segmentation::Config::default()).await;
-    let req = pb::SegmentRequest { image: encoded(png(&[0, 0, 0], 1, 1, png::ColorType::Rgb)), seeds: vec![pixel_seed(0.0, 0.0, true)], ..Default::default() };
+    let req = pb::SegmentRequest {
+        image: encoded(png(&[0, 0, 0], 1, 1, png::ColorType::Rgb)),
+        seeds: vec![pixel_seed(0.0, 0.0, true)],
+        ..Default::default()
+    };
     let r = c.segment(req).await.expect("1x1 segments").into_inner();
     assert_eq!(r.backend, "geo-grabcut");
     assert_eq!(r.regions.iter().map(|g| g.pixel_area).collect::<Vec<_>>(), vec![1]);

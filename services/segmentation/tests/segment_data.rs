@@ -68,7 +68,12 @@ async fn grabcut_image_over_grpc() {
         let label = if s.is_positive() { pb::SeedLabel::Positive } else { pb::SeedLabel::Negative };
         let pixel = pb::Point2 { x: f64::from(s.x), y: f64::from(s.y) };
         seeds.push(pb::Seed { label: label as i32, position: Some(pb::seed::Position::Pixel(pixel)) });
-        let req = pb::SegmentRequest { image: image.clone(), seeds: seeds.clone(), previous_mask: prev_png.clone(), ..Default::default() };
+        let req = pb::SegmentRequest {
+            image: image.clone(),
+            seeds: seeds.clone(),
+            previous_mask: prev_png.clone(),
+            ..Default::default()
+        };
         let r = c.segment(req).await.expect("segment").into_inner();
         let mask = codec::decode_mask_png(&r.mask.as_ref().expect("mask").data).expect("png");
         let v = iou(&mask, &gt);

@@ -163,8 +163,13 @@ impl Bus for InProcessBus {
                 id
             };
             drop(topics);
-            let handle: Arc<dyn Topic> =
-                Arc::new(LocalHandle { bus: self.clone(), key: key.to_string(), topic, sink_id: id, retain: self.retain });
+            let handle: Arc<dyn Topic> = Arc::new(LocalHandle {
+                bus: self.clone(),
+                key: key.to_string(),
+                topic,
+                sink_id: id,
+                retain: self.retain,
+            });
             Ok(handle)
         })
     }

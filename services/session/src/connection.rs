@@ -17,7 +17,7 @@ use crate::frames::{self, Frame};
 use crate::hub::Hub;
 use crate::outbox::Outbox;
 use crate::session::{Member, Session};
-use crate::{ops, validate, Error};
+use crate::{Error, ops, validate};
 
 /// A participant that has joined.
 #[derive(Debug, Clone)]
@@ -175,7 +175,8 @@ impl Connection {
 
     async fn hello(&mut self, h: pb::Hello) -> Result<(), Status> {
         if self.joined.is_some() {
-            self.outbox.error(Error::FailedPrecondition("already joined: hello may be sent only once per stream".into()), "");
+            self.outbox
+                .error(Error::FailedPrecondition("already joined: hello may be sent only once per stream".into()), "");
             return Ok(());
         }
         let h = match validate::hello(&h) {
@@ -220,7 +221,8 @@ impl Connection {
         };
         let resumed = session.attach(member, h.resume_after_seq, fresh, listed_at)?;
         tracing::info!(resumed, aligned = frame.aligned(), "participant joined");
-        let joined = Joined { session, participant, kind: h.kind, frame, alignment: h.alignment.clone(), held_pose: None };
+        let joined =
+            Joined { session, participant, kind: h.kind, frame, alignment: h.alignment.clone(), held_pose: None };
         let ev = BusEvent::new(joined.id(), "", Out::ParticipantJoined(joined.participant.clone()));
         if let Err(e) = joined.session.topic()?.publish(ev).await {
             // Joined locally; the others learn of it with the next event.

@@ -10,11 +10,11 @@ use sim_kit::principal::Principal;
 use tokio::sync::OnceCell;
 use tracing::Instrument as _;
 
+use crate::Error;
 use crate::bus::{Bus, Sink};
 use crate::outbox::Stats;
 use crate::session::{Info, Session};
 use crate::store::MapStore;
-use crate::Error;
 
 /// Limits of the hub.
 #[derive(Debug, Clone)]
@@ -68,7 +68,13 @@ impl Hub {
 
     /// The session of `inspection` (`sites/{site}/inspections/{id}`), opened
     /// with `principal`'s rights on first use.
-    pub async fn open(&self, site: &str, inspection_id: &str, inspection: &str, principal: &Principal) -> Result<Arc<Session>, Error> {
+    pub async fn open(
+        &self,
+        site: &str,
+        inspection_id: &str,
+        inspection: &str,
+        principal: &Principal,
+    ) -> Result<Arc<Session>, Error> {
         let key = format!("{site}.{inspection_id}");
         let cell = self.cell(&key);
         let span = tracing::info_span!("session.hub.open", key = %key);

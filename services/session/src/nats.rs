@@ -20,15 +20,15 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use async_nats::jetstream::{self, consumer, stream};
-use futures::future::BoxFuture;
 use futures::StreamExt as _;
+use futures::future::BoxFuture;
 use prost::Message as _;
 use sim_proto::v1 as pb;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
-use crate::bus::{Bus, BusEvent, Sink, Topic};
 use crate::Error;
+use crate::bus::{Bus, BusEvent, Sink, Topic};
 
 /// How long opening a session may take to replay its stream.
 const CATCH_UP: Duration = Duration::from_secs(10);

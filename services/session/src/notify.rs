@@ -13,7 +13,7 @@ use sim_proto::v1::join_response::Message;
 
 use crate::bus::BusEvent;
 use crate::hub::Hub;
-use crate::{validate, Error};
+use crate::{Error, validate};
 
 /// Most names in one request.
 pub const MAX_NAMES: usize = 256;

@@ -15,7 +15,7 @@ use crate::connection::Joined;
 use crate::frames;
 use crate::hub::Hub;
 use crate::outbox::Outbox;
-use crate::{validate, Error};
+use crate::{Error, validate};
 
 /// What an operation needs of its connection.
 #[derive(Debug)]
@@ -98,7 +98,8 @@ pub async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -
             validate::geometry(&a, local)?;
             let name = a.name.clone();
             let update_mask = (!u.update_paths.is_empty()).then_some(prost_types::FieldMask { paths: u.update_paths });
-            let req = pb::UpdateAnnotationRequest { annotation: Some(frames::annotation(&a, &to_ref, rf)), update_mask };
+            let req =
+                pb::UpdateAnnotationRequest { annotation: Some(frames::annotation(&a, &to_ref, rf)), update_mask };
             let stored = match store.update_annotation(cx.principal, req).await {
                 Err(e) if is(&e, Code::Aborted) => return Err(cx.conflict(&name).await),
                 r => r?,

@@ -90,7 +90,13 @@ impl Outbox {
     /// An outbox of at most `capacity` events that sends waiting poses at
     /// most once per `pose_interval`.
     pub fn new(capacity: usize, pose_interval: Duration, stats: Arc<Stats>) -> Arc<Self> {
-        Arc::new(Self { inner: Mutex::new(Inner::default()), notify: Notify::new(), capacity: capacity.max(2), pose_interval, stats })
+        Arc::new(Self {
+            inner: Mutex::new(Inner::default()),
+            notify: Notify::new(),
+            capacity: capacity.max(2),
+            pose_interval,
+            stats,
+        })
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -218,7 +224,10 @@ impl Outbox {
         inner.last_batch = Some(now);
         self.stats.delivered_poses.fetch_add(encoded.len() as u64, Ordering::Relaxed);
         self.stats.pose_batches.fetch_add(1, Ordering::Relaxed);
-        pb::JoinResponse { seq: 0, message: Some(pb::join_response::Message::Poses(pb::PoseBatch { poses: vec![], encoded })) }
+        pb::JoinResponse {
+            seq: 0,
+            message: Some(pb::join_response::Message::Poses(pb::PoseBatch { poses: vec![], encoded })),
+        }
     }
 
     /// The response stream draining this outbox.
@@ -235,7 +244,13 @@ mod tests {
 
     fn pose(id: &str, x: f64) -> (Arc<str>, pb::EncodedPose) {
         let head = sim_kit::convert::rigid_to_pb("head", "m", &nalgebra::Isometry3::translation(x, 0.0, 0.0));
-        (Arc::from(id), pb::EncodedPose::new(&pb::ParticipantPose { participant_id: id.into(), pose: Some(pb::PoseSample { head: Some(head), ..Default::default() }) }))
+        (
+            Arc::from(id),
+            pb::EncodedPose::new(&pb::ParticipantPose {
+                participant_id: id.into(),
+                pose: Some(pb::PoseSample { head: Some(head), ..Default::default() }),
+            }),
+        )
     }
 
     fn offer(ob: &Outbox, (id, p): (Arc<str>, pb::EncodedPose)) {
@@ -269,7 +284,10 @@ mod tests {
             Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(b)), .. }) => {
                 let poses = decoded(b);
                 assert_eq!(poses.len(), 1);
-                assert_eq!(poses[0].pose.as_ref().and_then(|p| p.head.as_ref()).and_then(|h| h.translation).map(|t| t.x), Some(42.0));
+                assert_eq!(
+                    poses[0].pose.as_ref().and_then(|p| p.head.as_ref()).and_then(|h| h.translation).map(|t| t.x),
+                    Some(42.0)
+                );
             }
             other => panic!("expected a pose batch, got {other:?}"),
         }
@@ -284,7 +302,9 @@ mod tests {
         offer(&ob, pose("a", 1.0));
         let mut stream = ob.clone().stream();
         let first = stream.next().await;
-        assert!(matches!(first, Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(ref b)), .. })) if b.len() == 1));
+        assert!(
+            matches!(first, Some(Ok(pb::JoinResponse { message: Some(pb::join_response::Message::Poses(ref b)), .. })) if b.len() == 1)
+        );
         // Within the interval: three senders, one of them twice.
         let t0 = Instant::now();
         for (id, x) in [("a", 2.0), ("b", 1.0), ("c", 1.0), ("a", 3.0)] {

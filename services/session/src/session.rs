@@ -12,10 +12,10 @@ use sim_proto::v1 as pb;
 use sim_proto::v1::join_response::Message;
 use tonic::Status;
 
+use crate::Error;
 use crate::bus::{BusEvent, Sink, Topic};
 use crate::frames::{self, Frame};
 use crate::outbox::Outbox;
-use crate::Error;
 
 /// Distinct receiver frames whose converted pose is reused within one fan-out.
 const MAX_FRAMES_CACHED: usize = 16;
@@ -90,7 +90,12 @@ pub struct Session {
 
 impl Session {
     pub fn new(info: Info, replay_capacity: usize) -> Self {
-        Self { info, state: Mutex::new(State::default()), replay_capacity: replay_capacity.max(1), topic: OnceLock::new() }
+        Self {
+            info,
+            state: Mutex::new(State::default()),
+            replay_capacity: replay_capacity.max(1),
+            topic: OnceLock::new(),
+        }
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -146,7 +151,13 @@ impl Session {
     /// Adds a member. `fresh` is the store's annotation list, read after
     /// `listed_at` was the last seq. With a covered `resume_after` the member
     /// gets the missed events, else a snapshot. Returns whether it resumed.
-    pub fn attach(&self, member: Member, resume_after: u64, fresh: Vec<pb::Annotation>, listed_at: u64) -> Result<bool, Error> {
+    pub fn attach(
+        &self,
+        member: Member,
+        resume_after: u64,
+        fresh: Vec<pb::Annotation>,
+        listed_at: u64,
+    ) -> Result<bool, Error> {
         let mut st = self.lock();
         if st.closed {
             return Err(Error::Bus("the session was just closed on this replica: send hello again".into()));
@@ -155,7 +166,9 @@ impl Session {
         let id = member.participant.participant_id.clone();
         if let Some(old) = st.members.get(&id) {
             if old.subject != member.subject {
-                return Err(Error::AlreadyExists(format!("participant {id:?} is already connected by another principal")));
+                return Err(Error::AlreadyExists(format!(
+                    "participant {id:?} is already connected by another principal"
+                )));
             }
             old.outbox.close(Some(Status::aborted("replaced by a newer connection of the same participant")));
         }
@@ -398,7 +411,8 @@ fn view(m: &Member, seq: u64, ev: &BusEvent) -> Option<pb::JoinResponse> {
 fn snapshot(info: &Info, st: &State, m: &Member) -> pb::JoinResponse {
     let me = &m.participant.participant_id;
     let from = m.frame.from_ref();
-    let mut participants: Vec<pb::Participant> = st.roster.values().filter(|p| p.participant_id != *me).cloned().collect();
+    let mut participants: Vec<pb::Participant> =
+        st.roster.values().filter(|p| p.participant_id != *me).cloned().collect();
     participants.push(m.participant.clone());
     let mut snap = pb::Snapshot {
         participant_id: me.clone(),
@@ -410,11 +424,13 @@ fn snapshot(info: &Info, st: &State, m: &Member) -> pb::JoinResponse {
     if let Some(iso) = from {
         let local = &m.frame.local;
         snap.poses = st.poses.iter().filter(|(id, _)| *id != me).filter_map(|(id, s)| pose_for(m, id, s)).collect();
-        let mut annotations: Vec<_> = st.annotations.values().map(|(a, _)| frames::annotation(a, &iso, local)).collect();
+        let mut annotations: Vec<_> =
+            st.annotations.values().map(|(a, _)| frames::annotation(a, &iso, local)).collect();
         annotations.sort_by(|a, b| a.name.cmp(&b.name));
         snap.annotations = annotations;
         let initial = info.panoramas.iter().filter(|p| !st.panoramas_added.contains_key(&p.name));
-        snap.panoramas = initial.chain(st.panoramas_added.values()).filter_map(|p| frames::panorama(p, &iso, local)).collect();
+        snap.panoramas =
+            initial.chain(st.panoramas_added.values()).filter_map(|p| frames::panorama(p, &iso, local)).collect();
     }
     pb::JoinResponse { seq: st.last_seq, message: Some(Message::Snapshot(snap)) }
 }

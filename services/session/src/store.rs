@@ -86,7 +86,12 @@ impl MapStore {
             for _ in 0..MAX_PAGES {
                 let req = self.req(
                     p,
-                    pb::ListInspectionsRequest { parent: site.into(), page_size: PAGE_SIZE, page_token: token.clone(), ..Default::default() },
+                    pb::ListInspectionsRequest {
+                        parent: site.into(),
+                        page_size: PAGE_SIZE,
+                        page_token: token.clone(),
+                        ..Default::default()
+                    },
                 );
                 let resp = self.client.clone().list_inspections(req).await.map_err(Error::Store)?.into_inner();
                 out.extend(resp.inspections.into_iter().filter(|i| i.state != pb::InspectionState::Completed as i32));
@@ -155,7 +160,11 @@ impl MapStore {
         .await
     }
 
-    pub async fn create_annotation(&self, p: &Principal, r: pb::CreateAnnotationRequest) -> Result<pb::Annotation, Error> {
+    pub async fn create_annotation(
+        &self,
+        p: &Principal,
+        r: pb::CreateAnnotationRequest,
+    ) -> Result<pb::Annotation, Error> {
         let req = self.req(p, r);
         let mut c = self.client.clone();
         async move { c.create_annotation(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
@@ -163,7 +172,11 @@ impl MapStore {
             .await
     }
 
-    pub async fn update_annotation(&self, p: &Principal, r: pb::UpdateAnnotationRequest) -> Result<pb::Annotation, Error> {
+    pub async fn update_annotation(
+        &self,
+        p: &Principal,
+        r: pb::UpdateAnnotationRequest,
+    ) -> Result<pb::Annotation, Error> {
         let req = self.req(p, r);
         let mut c = self.client.clone();
         async move { c.update_annotation(req).await.map(|r| r.into_inner()).map_err(Error::Store) }

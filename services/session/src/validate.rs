@@ -41,11 +41,8 @@ pub fn hello(h: &pb::Hello) -> Result<Hello, Error> {
     if h.display_name.len() > 256 {
         return Err(Error::invalid("hello.display_name: at most 256 bytes"));
     }
-    let alignment = if h.alignment.is_empty() {
-        None
-    } else {
-        Some(alignment_name("hello.alignment", &h.alignment, ids[0])?)
-    };
+    let alignment =
+        if h.alignment.is_empty() { None } else { Some(alignment_name("hello.alignment", &h.alignment, ids[0])?) };
     Ok(Hello {
         site: ids[0].to_string(),
         inspection_id: ids[1].to_string(),
@@ -92,7 +89,12 @@ pub fn rigid_in(field: &str, t: Option<&pb::RigidTransform>, local: &str) -> Res
 
 /// Every transform of a pose sample is valid and in `local`; at least one is set.
 pub fn pose(p: &pb::PoseSample, local: &str) -> Result<(), Error> {
-    let parts = [("pose.head", &p.head), ("pose.left_hand", &p.left_hand), ("pose.right_hand", &p.right_hand), ("pose.base", &p.base)];
+    let parts = [
+        ("pose.head", &p.head),
+        ("pose.left_hand", &p.left_hand),
+        ("pose.right_hand", &p.right_hand),
+        ("pose.base", &p.base),
+    ];
     let mut any = false;
     for (field, t) in parts {
         if let Some(t) = t {
@@ -135,11 +137,19 @@ pub fn geometry(a: &pb::Annotation, local: &str) -> Result<(), Error> {
             let lo = convert::point3("annotation.box.min", b.min.as_ref())?;
             let hi = convert::point3("annotation.box.max", b.max.as_ref())?;
             if lo.x > hi.x || lo.y > hi.y || lo.z > hi.z {
-                return Err(ConvertError::Invalid { field: "annotation.box".into(), message: "min exceeds max".into() }.into());
+                return Err(ConvertError::Invalid {
+                    field: "annotation.box".into(),
+                    message: "min exceeds max".into(),
+                }
+                .into());
             }
         }
     }
-    for (field, v) in [("annotation.area_m2", a.area_m2), ("annotation.length_m", a.length_m), ("annotation.max_width_mm", a.max_width_mm)] {
+    for (field, v) in [
+        ("annotation.area_m2", a.area_m2),
+        ("annotation.length_m", a.length_m),
+        ("annotation.max_width_mm", a.max_width_mm),
+    ] {
         if !v.is_finite() {
             return Err(ConvertError::NotFinite { field: field.into() }.into());
         }

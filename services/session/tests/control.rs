@@ -91,9 +91,15 @@ async fn robot_target_round_trip() {
     let (mut mr, _, _) = Client::join(&url, hello("i5", MrHeadset, "mr-1", "m_1", "a1")).await;
     let (mut vr, _, _) = Client::join(&url, hello("i5", VrHeadset, "vr-1", "m_r", "")).await;
 
-    let y = Isometry3::from_parts(Vector3::new(1.0, 2.0, 0.5).into(), UnitQuaternion::from_euler_angles(0.2, -0.1, 1.0));
+    let y =
+        Isometry3::from_parts(Vector3::new(1.0, 2.0, 0.5).into(), UnitQuaternion::from_euler_angles(0.2, -0.1, 1.0));
     let target = |id: &str, dof: pb::RobotDof| {
-        In::RobotTarget(pb::RobotTarget { target_id: id.into(), robot: "bot-1".into(), pose: Some(rigid("drone", "m_1", &y)), dof: dof as i32 })
+        In::RobotTarget(pb::RobotTarget {
+            target_id: id.into(),
+            robot: "bot-1".into(),
+            pose: Some(rigid("drone", "m_1", &y)),
+            dof: dof as i32,
+        })
     };
     mr.send(target("t-6", pb::RobotDof::Full6)).await;
     let got = loop {
@@ -123,7 +129,11 @@ async fn robot_target_round_trip() {
     assert!(roll.abs() < 1e-9 && pitch.abs() < 1e-9);
 
     robot
-        .send(In::RobotStatus(pb::RobotStatus { target_id: "t-3".into(), state: pb::RobotTargetState::Reached as i32, message: String::new() }))
+        .send(In::RobotStatus(pb::RobotStatus {
+            target_id: "t-3".into(),
+            state: pb::RobotTargetState::Reached as i32,
+            message: String::new(),
+        }))
         .await;
     for c in [&mut mr, &mut vr] {
         let s = loop {
@@ -136,7 +146,8 @@ async fn robot_target_round_trip() {
     // Only robots report status; targets only go to robots.
     mr.send(In::RobotStatus(pb::RobotStatus { target_id: "t".into(), state: 3, message: String::new() })).await;
     assert_eq!(mr.error().await.code, Code::PermissionDenied as i32);
-    let mut bad = pb::RobotTarget { target_id: "t-x".into(), robot: "vr-1".into(), pose: Some(rigid("d", "m_1", &y)), dof: 1 };
+    let mut bad =
+        pb::RobotTarget { target_id: "t-x".into(), robot: "vr-1".into(), pose: Some(rigid("d", "m_1", &y)), dof: 1 };
     mr.send(In::RobotTarget(bad.clone())).await;
     let e = mr.error().await;
     assert_eq!((e.code, e.operation_id.as_str()), (Code::FailedPrecondition as i32, "t-x"));
@@ -214,7 +225,13 @@ async fn stale_versions_abort_and_retries_are_idempotent() {
     c.send(create_op("same-op", a.clone())).await;
     c.send(create_op("same-op", a)).await;
     let events = c.drain_events(Duration::from_millis(400)).await;
-    let acks: Vec<_> = events.iter().filter_map(|r| match &r.message { Some(Out::AnnotationAck(a)) => a.annotation.clone(), _ => None }).collect();
+    let acks: Vec<_> = events
+        .iter()
+        .filter_map(|r| match &r.message {
+            Some(Out::AnnotationAck(a)) => a.annotation.clone(),
+            _ => None,
+        })
+        .collect();
     let created = events.iter().filter(|r| matches!(r.message, Some(Out::Annotation(_)))).count();
     assert_eq!((acks.len(), created, h.store.annotation_count()), (2, 1, 1), "{events:?}");
     let stored = acks[0].clone();
@@ -224,7 +241,12 @@ async fn stale_versions_abort_and_retries_are_idempotent() {
         In::Annotation(pb::AnnotationOperation {
             operation_id: format!("upd-{version}-{notes}"),
             operation: Some(pb::annotation_operation::Operation::Update(pb::AnnotationUpdate {
-                annotation: Some(pb::Annotation { name: stored.name.clone(), version, notes: notes.into(), ..Default::default() }),
+                annotation: Some(pb::Annotation {
+                    name: stored.name.clone(),
+                    version,
+                    notes: notes.into(),
+                    ..Default::default()
+                }),
                 update_paths: vec!["notes".into()],
             })),
         })
@@ -270,7 +292,9 @@ async fn fan_out_across(url_a: &str, url_b: &str, insp: &str) {
     };
     let (seq_vr, point) = loop {
         let r = vr.next_event().await;
-        if let Some(Out::Annotation(pb::AnnotationEvent { event: Some(pb::annotation_event::Event::Created(a)) })) = &r.message {
+        if let Some(Out::Annotation(pb::AnnotationEvent { event: Some(pb::annotation_event::Event::Created(a)) })) =
+            &r.message
+        {
             break (r.seq, point_of(a));
         }
     };
@@ -293,11 +317,16 @@ async fn replicas_over_nats_jetstream() {
     // on the same server are invisible to it, and it to them.
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
     let prefix = format!("t{}-{nanos}", std::process::id());
-    assert!(sim_session::nats::NatsBus::connect_with_prefix(&url, 64, "bad.prefix").await.is_err(), "a dot would split the subject");
+    assert!(
+        sim_session::nats::NatsBus::connect_with_prefix(&url, 64, "bad.prefix").await.is_err(),
+        "a dot would split the subject"
+    );
     let bus_a = match sim_session::nats::NatsBus::connect_with_prefix(&url, 64, &prefix).await {
         Ok(b) => b,
         // scripts/setup.sh starts `nats-server -js`; CI must not skip this.
-        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => panic!("no NATS server at {url} under CI=true: {e}"),
+        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => {
+            panic!("no NATS server at {url} under CI=true: {e}")
+        }
         Err(_) => {
             eprintln!("skipped: no NATS server at {url}");
             return;

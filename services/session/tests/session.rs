@@ -36,7 +36,9 @@ async fn ack_and_event(c: &mut Client, op: &str) -> (pb::Annotation, pb::JoinRes
 
 fn created(r: &pb::JoinResponse) -> pb::Annotation {
     match &r.message {
-        Some(Out::Annotation(pb::AnnotationEvent { event: Some(pb::annotation_event::Event::Created(a)) })) => a.clone(),
+        Some(Out::Annotation(pb::AnnotationEvent { event: Some(pb::annotation_event::Event::Created(a)) })) => {
+            a.clone()
+        }
         other => panic!("expected a created event, got {other:?}"),
     }
 }
@@ -84,7 +86,15 @@ async fn late_join_snapshot_is_in_the_joiners_frame() {
     assert!(!snap.aligned && snap.annotations.is_empty() && snap.poses.is_empty() && snap.panoramas.is_empty());
     assert_eq!(snap.participants.len(), 3);
     // The session forwarded the caller's principal to the store.
-    assert!(h.store.data.lock().expect("lock").callers.iter().any(|(rpc, who)| rpc == "ListAnnotations" && who == "tokens/t1"));
+    assert!(
+        h.store
+            .data
+            .lock()
+            .expect("lock")
+            .callers
+            .iter()
+            .any(|(rpc, who)| rpc == "ListAnnotations" && who == "tokens/t1")
+    );
 }
 
 #[tokio::test]

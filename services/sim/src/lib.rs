@@ -8,10 +8,10 @@
 use std::net::SocketAddr;
 
 use clap::Parser;
+use sim_kit::CancellationToken;
 use sim_kit::env;
 use sim_kit::principal::Verifier;
-use sim_kit::server::{bind, SimServer};
-use sim_kit::CancellationToken;
+use sim_kit::server::{SimServer, bind};
 use tokio::task::JoinHandle;
 
 /// Configuration of the all-in-one stack.
@@ -99,7 +99,12 @@ pub struct Stack {
     tasks: Vec<JoinHandle<()>>,
 }
 
-fn spawn(name: &'static str, server: SimServer, listener: tokio::net::TcpListener, token: CancellationToken) -> JoinHandle<()> {
+fn spawn(
+    name: &'static str,
+    server: SimServer,
+    listener: tokio::net::TcpListener,
+    token: CancellationToken,
+) -> JoinHandle<()> {
     tokio::spawn(async move {
         if let Err(err) = server.serve(listener, token).await {
             tracing::error!(svc = name, error = %err, "server failed");
@@ -117,9 +122,12 @@ impl Stack {
         };
         let verifier = Verifier::new(secret.clone());
         let objects = sim_store::LocalObjects::open(&config.object_store).await?;
-        let store =
-            sim_store::Store::connect_with(&config.database_url, config.database_max_connections, std::sync::Arc::new(objects))
-                .await?;
+        let store = sim_store::Store::connect_with(
+            &config.database_url,
+            config.database_max_connections,
+            std::sync::Arc::new(objects),
+        )
+        .await?;
         store.migrate().await?;
         let shutdown = CancellationToken::new();
         let host = &config.backend_host;
@@ -146,7 +154,8 @@ impl Stack {
         ss_cfg.server = config.server.clone();
         ss_cfg.map_store_url = url(ms_a);
         ss_cfg.nats_url = config.nats_url.clone();
-        let sim_session::Built { server: ss, stats: session_stats } = sim_session::build_parts(&ss_cfg, verifier.clone()).await?;
+        let sim_session::Built { server: ss, stats: session_stats } =
+            sim_session::build_parts(&ss_cfg, verifier.clone()).await?;
 
         let mut gw_cfg = sim_gateway::Config::parse_from(["sim-gateway"]);
         gw_cfg.server = config.server.clone();

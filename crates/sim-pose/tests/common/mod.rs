@@ -10,35 +10,19 @@ pub fn rng(seed: u64) -> StdRng {
 }
 
 pub fn random_rotation(rng: &mut StdRng) -> UnitQuaternion<f64> {
-    let axis = Vector3::new(
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-    );
+    let axis = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
     UnitQuaternion::from_scaled_axis(axis * std::f64::consts::PI * 0.9 / 3f64.sqrt())
 }
 
 pub fn random_pose(rng: &mut StdRng) -> Isometry3<f64> {
-    let t = Vector3::new(
-        rng.random_range(-2.0..2.0),
-        rng.random_range(-2.0..2.0),
-        rng.random_range(-2.0..2.0),
-    );
+    let t = Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
     Isometry3::from_parts(Translation3::from(t), random_rotation(rng))
 }
 
 /// A random point in front of the camera `cam_from_world` inside a frustum of
 /// half-angle ~`fov` and depth in [2, 10]; returns (world point, bearing).
-pub fn point_in_view(
-    rng: &mut StdRng,
-    cam_from_world: &Isometry3<f64>,
-    fov: f64,
-) -> (Point3<f64>, Unit<Vector3<f64>>) {
-    let dir = Vector3::new(
-        rng.random_range(-fov..fov),
-        rng.random_range(-fov..fov),
-        1.0,
-    );
+pub fn point_in_view(rng: &mut StdRng, cam_from_world: &Isometry3<f64>, fov: f64) -> (Point3<f64>, Unit<Vector3<f64>>) {
+    let dir = Vector3::new(rng.random_range(-fov..fov), rng.random_range(-fov..fov), 1.0);
     let depth = rng.random_range(2.0..10.0);
     let pc = Point3::from(dir.normalize() * depth);
     let pw = cam_from_world.inverse() * pc;
@@ -48,11 +32,7 @@ pub fn point_in_view(
 /// A random direction on a sphere (for spherical cameras).
 pub fn random_dir(rng: &mut StdRng) -> Unit<Vector3<f64>> {
     loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
+        let v = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
         let n = v.norm();
         if n > 0.1 && n <= 1.0 {
             return Unit::new_normalize(v);
@@ -70,10 +50,7 @@ pub fn trans_err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
 
 /// Smallest combined pose error among candidate solutions.
 pub fn best_err(cands: &[Isometry3<f64>], gt: &Isometry3<f64>) -> f64 {
-    cands
-        .iter()
-        .map(|c| c.rotation.angle_to(&gt.rotation) + trans_err(c, gt))
-        .fold(f64::INFINITY, f64::min)
+    cands.iter().map(|c| c.rotation.angle_to(&gt.rotation) + trans_err(c, gt)).fold(f64::INFINITY, f64::min)
 }
 
 use sim_pose::{Camera, Observation};
@@ -90,12 +67,7 @@ pub fn perturb_bearing(rng: &mut StdRng, b: &Unit<Vector3<f64>>, sigma: f64) -> 
 }
 
 /// Pinhole pixel noise: perturb the normalised image point by `px / f`.
-pub fn perturb_pinhole(
-    rng: &mut StdRng,
-    b: &Unit<Vector3<f64>>,
-    px: f64,
-    f: f64,
-) -> Unit<Vector3<f64>> {
+pub fn perturb_pinhole(rng: &mut StdRng, b: &Unit<Vector3<f64>>, px: f64, f: f64) -> Unit<Vector3<f64>> {
     let x = b.x / b.z + gauss(rng) * px / f;
     let y = b.y / b.z + gauss(rng) * px / f;
     Unit::new_normalize(Vector3::new(x, y, 1.0))
@@ -128,26 +100,12 @@ pub fn make_scene(
             let (mut pw, b) = match cam.model {
                 sim_pose::ErrorModel::Pinhole { fx, .. } => {
                     let (pw, b) = point_in_view(rng, &cam_from_world, 0.6);
-                    (
-                        pw,
-                        if noise > 0.0 {
-                            perturb_pinhole(rng, &b, noise, fx)
-                        } else {
-                            b
-                        },
-                    )
+                    (pw, if noise > 0.0 { perturb_pinhole(rng, &b, noise, fx) } else { b })
                 }
                 sim_pose::ErrorModel::Spherical => {
                     // Cubemap face: directions within the face frustum (|x|,|y| < z).
                     let (pw, b) = point_in_view(rng, &cam_from_world, 0.95);
-                    (
-                        pw,
-                        if noise > 0.0 {
-                            perturb_bearing(rng, &b, noise)
-                        } else {
-                            b
-                        },
-                    )
+                    (pw, if noise > 0.0 { perturb_bearing(rng, &b, noise) } else { b })
                 }
             };
             let outlier = rng.random_range(0.0..1.0) < outlier_ratio;
@@ -162,20 +120,11 @@ pub fn make_scene(
                     );
                 let _ = b2;
             }
-            observations.push(Observation {
-                camera: ci,
-                bearing: b,
-                point: pw,
-            });
+            observations.push(Observation { camera: ci, bearing: b, point: pw });
             is_inlier.push(!outlier);
         }
     }
-    Scene {
-        cameras,
-        observations,
-        is_inlier,
-        gt,
-    }
+    Scene { cameras, observations, is_inlier, gt }
 }
 
 /// Six cube-face cameras sharing the optical centre `c` (rig frame).
@@ -189,19 +138,14 @@ pub fn cubemap(c: Vector3<f64>) -> Vec<Camera> {
         UnitQuaternion::from_scaled_axis(Vector3::x() * FRAC_PI_2),
         UnitQuaternion::from_scaled_axis(Vector3::x() * -FRAC_PI_2),
     ];
-    rots.iter()
-        .map(|r| Camera::spherical(Isometry3::from_parts(Translation3::from(c), *r)))
-        .collect()
+    rots.iter().map(|r| Camera::spherical(Isometry3::from_parts(Translation3::from(c), *r))).collect()
 }
 
 /// A non-central rig of three pinhole cameras looking in different directions.
 pub fn three_camera_rig() -> Vec<Camera> {
     let mk = |t: Vector3<f64>, axis: Vector3<f64>| {
         Camera::pinhole(
-            Isometry3::from_parts(
-                Translation3::from(t),
-                UnitQuaternion::from_scaled_axis(axis),
-            ),
+            Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_scaled_axis(axis)),
             600.0,
             600.0,
         )

@@ -74,7 +74,14 @@ fn concrete(b: &mut SceneBuilder, use_photos: bool, index: usize, seed: u64) -> 
     (b.add_texture(t), src)
 }
 
-fn axis_box(b: &mut SceneBuilder, name: &str, tex: usize, min: [f64; 3], max: [f64; 3], n: u32) -> Result<u32, SceneError> {
+fn axis_box(
+    b: &mut SceneBuilder,
+    name: &str,
+    tex: usize,
+    min: [f64; 3],
+    max: [f64; 3],
+    n: u32,
+) -> Result<u32, SceneError> {
     b.add_box(name, tex, &BoxSpec::from_min_max(Point3::from(min), Point3::from(max), 2.0, n))
 }
 
@@ -106,7 +113,8 @@ pub fn bridge_abutment_with(cfg: &BridgeConfig) -> Result<BridgeScene, SceneErro
     let deck_id = axis_box(&mut b, "deck", t_deck, [-2.0, -4.0, 4.0], [22.0, 4.0, 4.8], n)?;
 
     let spall_center = Point3::new(0.0, -2.5, 1.4);
-    let spalling = add_spalling(&mut b, abutment_id, t_spall, spall_center, &Vector3::x(), star_polygon(0.5, 24, cfg.seed))?;
+    let spalling =
+        add_spalling(&mut b, abutment_id, t_spall, spall_center, &Vector3::x(), star_polygon(0.5, 24, cfg.seed))?;
     let fiducials = vec![
         add_fiducial(&mut b, abutment_id, 0, Point3::new(0.0, -1.5, 1.4), &Vector3::x(), 0.2)?,
         add_fiducial(&mut b, pier_id, 1, Point3::new(9.4, 0.0, 1.5), &(-Vector3::x()), 0.2)?,
@@ -168,7 +176,14 @@ pub fn spalling_wall(seed: u64, use_photos: bool) -> Result<WallScene, SceneErro
         subdivisions: 4,
     };
     let ground_id = b.add_quad("ground", t_ground, &ground)?;
-    let spalling = add_spalling(&mut b, wall_id, t_spall, Point3::new(0.0, -1.0, 1.5), &Vector3::x(), star_polygon(0.6, 20, seed))?;
+    let spalling = add_spalling(
+        &mut b,
+        wall_id,
+        t_spall,
+        Point3::new(0.0, -1.0, 1.5),
+        &Vector3::x(),
+        star_polygon(0.6, 20, seed),
+    )?;
     let fiducials = vec![
         add_fiducial(&mut b, wall_id, 10, Point3::new(0.0, 1.0, 1.8), &Vector3::x(), 0.2)?,
         add_fiducial(&mut b, wall_id, 11, Point3::new(0.0, 1.0, 0.9), &Vector3::x(), 0.2)?,

@@ -126,7 +126,15 @@ pub fn add_fiducial(
     let s = 0.5 * size_m;
     let corners_world = [(-s, -s), (s, -s), (s, s), (-s, s)].map(|(u, v)| frame.to_world(&Point2::new(u, v)));
     let normal = Unit::new_normalize(*outward);
-    Ok(Fiducial { marker_id, surface_id, parent_surface_id: parent, size_m, center_world: center, corners_world, normal })
+    Ok(Fiducial {
+        marker_id,
+        surface_id,
+        parent_surface_id: parent,
+        size_m,
+        center_world: center,
+        corners_world,
+        normal,
+    })
 }
 
 /// Pose at `distance` metres in front of `center` along `outward`, looking
@@ -140,7 +148,14 @@ pub fn fronto_parallel_pose(center: &Point3<f64>, outward: &Vector3<f64>, distan
 /// `n` poses on a horizontal circle of `radius` around `target` at height
 /// `eye_z`, from angle `start_rad` over `arc_rad` (counter-clockwise seen from
 /// above), all looking at `target`. World z is up.
-pub fn orbit_trajectory(target: &Point3<f64>, radius: f64, eye_z: f64, n: usize, start_rad: f64, arc_rad: f64) -> Vec<Isometry3<f64>> {
+pub fn orbit_trajectory(
+    target: &Point3<f64>,
+    radius: f64,
+    eye_z: f64,
+    n: usize,
+    start_rad: f64,
+    arc_rad: f64,
+) -> Vec<Isometry3<f64>> {
     let full = (arc_rad.abs() - std::f64::consts::TAU).abs() < 1e-9;
     let denom = if full || n < 2 { n.max(1) as f64 } else { (n - 1) as f64 };
     (0..n)

@@ -4,10 +4,10 @@ use ort::value::Tensor;
 use std::sync::Mutex;
 
 use super::manifest::{ClickEncoding, Manifest, ModelKind};
+use crate::Segmenter;
 use crate::error::SegmentError;
 use crate::types::{SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
-use crate::Segmenter;
 
 /// Runs an image + click maps (+ previous mask) -> logits network.
 #[derive(Debug)]
@@ -71,14 +71,24 @@ impl Segmenter for ClickMapSegmenter {
         let clicks = self.click_maps(input);
         let mut feeds: Vec<(String, ort::session::SessionInputValue<'_>)> = vec![
             (m.input("image")?.to_string(), Tensor::from_array(([1usize, 3, hu, wu], img.into_boxed_slice()))?.into()),
-            (m.input("clicks")?.to_string(), Tensor::from_array(([1usize, 2, hu, wu], clicks.into_boxed_slice()))?.into()),
+            (
+                m.input("clicks")?.to_string(),
+                Tensor::from_array(([1usize, 2, hu, wu], clicks.into_boxed_slice()))?.into(),
+            ),
         ];
         if let Some(name) = m.inputs.get("prev_mask") {
             let pm = match input.prev_mask {
-                Some(pm) => crate::cvutil::resize_gray(pm.width(), pm.height(), &pm.to_u8_255(), w, h, opencv::imgproc::INTER_LINEAR)?
-                    .into_iter()
-                    .map(|v| v as f32 / 255.0)
-                    .collect(),
+                Some(pm) => crate::cvutil::resize_gray(
+                    pm.width(),
+                    pm.height(),
+                    &pm.to_u8_255(),
+                    w,
+                    h,
+                    opencv::imgproc::INTER_LINEAR,
+                )?
+                .into_iter()
+                .map(|v| v as f32 / 255.0)
+                .collect(),
                 None => vec![0f32; hu * wu],
             };
             feeds.push((name.clone(), Tensor::from_array(([1usize, 1, hu, wu], pm.into_boxed_slice()))?.into()));

@@ -85,11 +85,17 @@ impl Manifest {
     }
     /// Tensor name of an input role.
     pub fn input(&self, role: &str) -> Result<&str, SegmentError> {
-        self.inputs.get(role).map(String::as_str).ok_or_else(|| SegmentError::Model(format!("manifest lacks input role '{role}'")))
+        self.inputs
+            .get(role)
+            .map(String::as_str)
+            .ok_or_else(|| SegmentError::Model(format!("manifest lacks input role '{role}'")))
     }
     /// Tensor name of an output role.
     pub fn output(&self, role: &str) -> Result<&str, SegmentError> {
-        self.outputs.get(role).map(String::as_str).ok_or_else(|| SegmentError::Model(format!("manifest lacks output role '{role}'")))
+        self.outputs
+            .get(role)
+            .map(String::as_str)
+            .ok_or_else(|| SegmentError::Model(format!("manifest lacks output role '{role}'")))
     }
     /// Resolve a model path relative to the manifest.
     pub fn path(&self, p: &Option<PathBuf>, what: &str) -> Result<PathBuf, SegmentError> {

@@ -30,7 +30,9 @@ pub fn environment() -> Result<&'static Environment, SegmentError> {
 /// (`ORT_DYLIB_PATH` still wins when set). Later calls return the existing environment.
 pub fn environment_from(dylib: Option<&std::path::Path>) -> Result<&'static Environment, SegmentError> {
     let r = ENV.get_or_init(|| {
-        let path = std::env::var_os("ORT_DYLIB_PATH").map(std::path::PathBuf::from).or(dylib.map(std::path::Path::to_path_buf));
+        let path = std::env::var_os("ORT_DYLIB_PATH")
+            .map(std::path::PathBuf::from)
+            .or(dylib.map(std::path::Path::to_path_buf));
         let b = match path {
             Some(p) => ort::init_from(p).map_err(|e| e.to_string())?,
             None => ort::init(),
@@ -49,11 +51,24 @@ pub(crate) fn session(path: &std::path::Path) -> Result<ort::session::Session, S
 }
 
 /// Resize to (h, w) and normalise to NCHW RGB: ((p / 255) - mean) / std.
-pub(crate) fn image_tensor(img: &Image, h: u32, w: u32, mean: [f32; 3], std: [f32; 3]) -> Result<Vec<f32>, SegmentError> {
+pub(crate) fn image_tensor(
+    img: &Image,
+    h: u32,
+    w: u32,
+    mean: [f32; 3],
+    std: [f32; 3],
+) -> Result<Vec<f32>, SegmentError> {
     let m = crate::cvutil::image_to_mat(img)?;
     let mut r = opencv::core::Mat::default();
     let src = if (img.width(), img.height()) != (w, h) {
-        opencv::imgproc::resize(&m, &mut r, opencv::core::Size::new(w as i32, h as i32), 0.0, 0.0, opencv::imgproc::INTER_LINEAR)?;
+        opencv::imgproc::resize(
+            &m,
+            &mut r,
+            opencv::core::Size::new(w as i32, h as i32),
+            0.0,
+            0.0,
+            opencv::imgproc::INTER_LINEAR,
+        )?;
         r
     } else {
         m
@@ -81,9 +96,19 @@ pub(crate) fn seed_to_model(s: &Seed, img: &Image, h: u32, w: u32) -> (f32, f32)
 
 /// Bilinearly resize a logit map to the image size and threshold it into a mask; the
 /// quality hint is the mean |sigmoid - 0.5| * 2 over the map.
-pub(crate) fn logits_to_mask(logits: &[f32], lh: u32, lw: u32, img: &Image, thr: f32) -> Result<crate::SegmentOutput, SegmentError> {
+pub(crate) fn logits_to_mask(
+    logits: &[f32],
+    lh: u32,
+    lw: u32,
+    img: &Image,
+    thr: f32,
+) -> Result<crate::SegmentOutput, SegmentError> {
     let up = crate::cvutil::resize_f32(lw, lh, logits, img.width(), img.height())?;
     let data: Vec<u8> = up.iter().map(|&v| u8::from(v > thr)).collect();
-    let conf = logits.iter().map(|&v| ((1.0 / (1.0 + (-v).exp())) - 0.5).abs() * 2.0).sum::<f32>() / logits.len().max(1) as f32;
-    Ok(crate::SegmentOutput { mask: crate::Mask::from_binary_unchecked(img.width(), img.height(), data), quality: conf })
+    let conf = logits.iter().map(|&v| ((1.0 / (1.0 + (-v).exp())) - 0.5).abs() * 2.0).sum::<f32>()
+        / logits.len().max(1) as f32;
+    Ok(crate::SegmentOutput {
+        mask: crate::Mask::from_binary_unchecked(img.width(), img.height(), data),
+        quality: conf,
+    })
 }

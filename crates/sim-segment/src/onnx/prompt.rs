@@ -6,10 +6,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::manifest::{Manifest, ModelKind};
+use crate::Segmenter;
 use crate::error::SegmentError;
 use crate::types::{SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
-use crate::Segmenter;
 
 /// Cached encoder output: shape and values.
 type Embedding = Arc<(Vec<usize>, Vec<f32>)>;
@@ -33,7 +33,13 @@ impl PromptSegmenter {
         }
         let encoder = super::session(&manifest.path(&manifest.encoder, "encoder")?)?;
         let decoder = super::session(&manifest.path(&manifest.decoder, "decoder")?)?;
-        Ok(Self { manifest, encoder: Mutex::new(encoder), decoder: Mutex::new(decoder), cache: Mutex::new(HashMap::new()), encoder_runs: AtomicUsize::new(0) })
+        Ok(Self {
+            manifest,
+            encoder: Mutex::new(encoder),
+            decoder: Mutex::new(decoder),
+            cache: Mutex::new(HashMap::new()),
+            encoder_runs: AtomicUsize::new(0),
+        })
     }
 
     /// How many times the encoder actually ran (cache misses).
@@ -49,7 +55,10 @@ impl PromptSegmenter {
         let m = &self.manifest;
         let [h, w] = m.input_size;
         let img = super::image_tensor(input.image, h, w, m.mean, m.std)?;
-        let feeds = vec![(m.input("image")?.to_string(), Tensor::from_array(([1usize, 3, h as usize, w as usize], img.into_boxed_slice()))?)];
+        let feeds = vec![(
+            m.input("image")?.to_string(),
+            Tensor::from_array(([1usize, 3, h as usize, w as usize], img.into_boxed_slice()))?,
+        )];
         let name = m.output("embeddings")?.to_string();
         let mut enc = self.encoder.lock().map_err(|_| SegmentError::Ort("encoder lock poisoned".into()))?;
         let out = enc.run(feeds)?;
@@ -85,7 +94,10 @@ impl Segmenter for PromptSegmenter {
             labels.push(if s.is_positive() { 1.0f32 } else { 0.0 });
         }
         let feeds = vec![
-            (m.input("embeddings")?.to_string(), Tensor::from_array((emb.0.clone(), emb.1.clone().into_boxed_slice()))?),
+            (
+                m.input("embeddings")?.to_string(),
+                Tensor::from_array((emb.0.clone(), emb.1.clone().into_boxed_slice()))?,
+            ),
             (m.input("point_coords")?.to_string(), Tensor::from_array(([1usize, n, 2], coords.into_boxed_slice()))?),
             (m.input("point_labels")?.to_string(), Tensor::from_array(([1usize, n], labels.into_boxed_slice()))?),
         ];

@@ -38,7 +38,10 @@ pub fn intrinsics(c: &PinholeCamera) -> pb::PinholeIntrinsics {
 
 /// Renders with 2 grey levels of image noise and `depth_sigma` metres of depth noise.
 pub fn render(cam: &PinholeCamera, pose: &Isometry3<f64>, depth_sigma: f64, seed: u64) -> Frame {
-    let opts = RenderOptions { noise: Some(SensorNoise { rgb_sigma: 2.0, depth_sigma_m: depth_sigma, seed }), ..Default::default() };
+    let opts = RenderOptions {
+        noise: Some(SensorNoise { rgb_sigma: 2.0, depth_sigma_m: depth_sigma, seed }),
+        ..Default::default()
+    };
     render_pinhole(&bridge().scene, cam, pose, &opts)
 }
 
@@ -75,7 +78,12 @@ pub fn pose_pb(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTr
 /// An RGB-D reference view at `pose` with 1.5 cm depth noise.
 pub fn rgbd_view(cam: &PinholeCamera, pose: &Isometry3<f64>, seed: u64) -> pb::RgbdView {
     let f = render(cam, pose, 0.015, seed);
-    pb::RgbdView { image: image(&f), depth: Some(depth_f32(&f)), camera: Some(intrinsics(cam)), reference_pose: pose_pb("c_r", "m_r", pose) }
+    pb::RgbdView {
+        image: image(&f),
+        depth: Some(depth_f32(&f)),
+        camera: Some(intrinsics(cam)),
+        reference_pose: pose_pb("c_r", "m_r", pose),
+    }
 }
 
 /// `pose` turned by `yaw_deg` about its camera y axis (and `pitch_deg` about x).
@@ -86,7 +94,10 @@ pub fn turned(pose: &Isometry3<f64>, yaw_deg: f64, pitch_deg: f64) -> Isometry3<
 }
 
 pub fn cm(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
-    ((a.translation.vector - b.translation.vector).norm() * 100.0, (a.rotation.inverse() * b.rotation).angle().to_degrees())
+    (
+        (a.translation.vector - b.translation.vector).norm() * 100.0,
+        (a.rotation.inverse() * b.rotation).angle().to_degrees(),
+    )
 }
 
 /// Mean displacement (cm) of the fiducial corners when content is placed with

@@ -40,12 +40,31 @@ impl Stack {
         let (lo_l, lo_a) = sim_kit::server::bind("127.0.0.1:0").await.unwrap();
         tokio::spawn(sim_localization::build(&cfg, verifier).serve(lo_l, stop.clone()));
         let store = MapStoreServiceClient::new(channel(ms_a).await).max_decoding_message_size(64 << 20);
-        let loc = LocalizationServiceClient::new(channel(lo_a).await).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
+        let loc = LocalizationServiceClient::new(channel(lo_a).await)
+            .max_decoding_message_size(64 << 20)
+            .max_encoding_message_size(64 << 20);
         let mut s = Stack { secret, loc, store, map: String::new(), stop, db };
         let site = pb::Site { display_name: "s".into(), ..Default::default() };
-        s.store.create_site(s.req(pb::CreateSiteRequest { site: Some(site), site_id: "s1".into(), request_id: String::new() })).await.unwrap();
-        let map = pb::Map { display_name: "m".into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
-        let req = pb::CreateMapRequest { parent: "sites/s1".into(), map: Some(map), map_id: "m1".into(), request_id: String::new() };
+        s.store
+            .create_site(s.req(pb::CreateSiteRequest {
+                site: Some(site),
+                site_id: "s1".into(),
+                request_id: String::new(),
+            }))
+            .await
+            .unwrap();
+        let map = pb::Map {
+            display_name: "m".into(),
+            kind: pb::MapKind::PointCloud as i32,
+            frame: "m_r".into(),
+            ..Default::default()
+        };
+        let req = pb::CreateMapRequest {
+            parent: "sites/s1".into(),
+            map: Some(map),
+            map_id: "m1".into(),
+            request_id: String::new(),
+        };
         s.map = s.store.create_map(s.req(req)).await.unwrap().into_inner().name;
         s
     }
@@ -53,7 +72,8 @@ impl Stack {
     /// `msg` with the signed admin principal.
     pub fn req<T>(&self, msg: T) -> Request<T> {
         let mut h = http::HeaderMap::new();
-        Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 }.sign_into(&self.secret, &mut h);
+        Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 }
+            .sign_into(&self.secret, &mut h);
         let mut r = Request::new(msg);
         for k in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
             r.metadata_mut().insert(k, h[k].to_str().unwrap().parse().unwrap());

@@ -30,7 +30,9 @@ impl Interceptor for Signer {
             let mut h = http::HeaderMap::new();
             p.sign_into(SECRET, &mut h);
             for (k, v) in h.iter() {
-                if let (Ok(k), Ok(v)) = (MetadataKey::from_bytes(k.as_str().as_bytes()), MetadataValue::try_from(v.as_bytes())) {
+                if let (Ok(k), Ok(v)) =
+                    (MetadataKey::from_bytes(k.as_str().as_bytes()), MetadataValue::try_from(v.as_bytes()))
+                {
                     req.metadata_mut().insert(k, v);
                 }
             }
@@ -49,7 +51,8 @@ pub struct Harness {
 impl Harness {
     pub async fn start() -> Harness {
         let db = TestDb::create().await.expect("test database (is PostgreSQL+PostGIS running?)");
-        let server = sim_map_store::build_with_store(db.store.clone(), Verifier::new(SECRET.to_vec()), ServeOptions::default());
+        let server =
+            sim_map_store::build_with_store(db.store.clone(), Verifier::new(SECRET.to_vec()), ServeOptions::default());
         let (listener, addr) = sim_kit::server::bind("127.0.0.1:0").await.expect("bind");
         let shutdown = CancellationToken::new();
         let token = shutdown.clone();
@@ -79,7 +82,12 @@ impl Harness {
 }
 
 pub fn principal(role: Role, sites: &[&str]) -> Principal {
-    Principal { subject: format!("tokens/test-{}", role.as_str()), role, sites: sites.iter().map(|s| s.to_string()).collect(), issued_at: 0 }
+    Principal {
+        subject: format!("tokens/test-{}", role.as_str()),
+        role,
+        sites: sites.iter().map(|s| s.to_string()).collect(),
+        issued_at: 0,
+    }
 }
 
 pub fn v3(x: f64, y: f64, z: f64) -> pb::Vector3 {
@@ -103,10 +111,14 @@ pub fn code<T: std::fmt::Debug>(r: Result<tonic::Response<T>, tonic::Status>) ->
 }
 
 pub async fn site(c: &mut Client, id: &str) -> pb::Site {
-    c.create_site(pb::CreateSiteRequest { site: Some(pb::Site { display_name: id.into(), ..Default::default() }), site_id: id.into(), request_id: String::new() })
-        .await
-        .expect("create site")
-        .into_inner()
+    c.create_site(pb::CreateSiteRequest {
+        site: Some(pb::Site { display_name: id.into(), ..Default::default() }),
+        site_id: id.into(),
+        request_id: String::new(),
+    })
+    .await
+    .expect("create site")
+    .into_inner()
 }
 
 pub async fn map(c: &mut Client, site: &str, id: &str) -> pb::Map {

@@ -25,9 +25,9 @@ use std::io::Cursor;
 use nalgebra::{Point2, Point3};
 use sim_geometry::bvh::Bvh;
 
+use super::MeasureError;
 use super::raycast::{PosedCamera, cast_pixels};
 use super::skeleton::{Mask, distance_transform, douglas_peucker, trace, zhang_suen};
-use super::MeasureError;
 
 /// Douglas-Peucker tolerance of the centreline, pixels.
 pub const DP_TOLERANCE_PX: f64 = 1.0;

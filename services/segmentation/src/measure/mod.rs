@@ -196,10 +196,7 @@ pub fn measure_area(
 }
 
 fn pm_holes_area(plane: &Plane, holes: &[Vec<Point3<f64>>]) -> f64 {
-    holes
-        .iter()
-        .map(|h| sim_geometry::area::shoelace_area(&sim_geometry::area::project_to_plane(plane, h)).abs())
-        .sum()
+    holes.iter().map(|h| sim_geometry::area::shoelace_area(&sim_geometry::area::project_to_plane(plane, h)).abs()).sum()
 }
 
 /// The plane as `n · x = offset` (unit normal towards the camera).
@@ -236,8 +233,18 @@ mod tests {
     #[test]
     fn fronto_parallel_square_with_hole() {
         // 100 px at 2 m with f = 500 is 0.4 m; hole 50 px = 0.2 m.
-        let ext = vec![Point2::new(270.0, 190.0), Point2::new(370.0, 190.0), Point2::new(370.0, 290.0), Point2::new(270.0, 290.0)];
-        let hole = vec![Point2::new(295.0, 215.0), Point2::new(345.0, 215.0), Point2::new(345.0, 265.0), Point2::new(295.0, 265.0)];
+        let ext = vec![
+            Point2::new(270.0, 190.0),
+            Point2::new(370.0, 190.0),
+            Point2::new(370.0, 290.0),
+            Point2::new(270.0, 290.0),
+        ];
+        let hole = vec![
+            Point2::new(295.0, 215.0),
+            Point2::new(345.0, 215.0),
+            Point2::new(345.0, 265.0),
+            Point2::new(295.0, 265.0),
+        ];
         let m = measure_area(&wall(2.0), &cam(), &ext, &[hole]).expect("measures");
         assert!((m.area_m2 - (0.16 - 0.04)).abs() < 1e-9, "{}", m.area_m2);
         assert!((m.perimeter_m - 2.4).abs() < 1e-9);

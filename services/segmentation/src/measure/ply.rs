@@ -127,7 +127,8 @@ fn header(data: &[u8]) -> Result<(Format, Vec<Element>, usize), PlyError> {
                 });
             }
             ["element", name, count] => {
-                let count = count.parse().map_err(|_| PlyError::Header(format!("element {name}: bad count {count:?}")))?;
+                let count =
+                    count.parse().map_err(|_| PlyError::Header(format!("element {name}: bad count {count:?}")))?;
                 elements.push(Element { name: (*name).to_string(), count, props: Vec::new() });
             }
             ["property", "list", c, i, name] => {
@@ -180,7 +181,10 @@ impl Body<'_> {
             return tok.parse::<f64>().map_err(|_| PlyError::Body(format!("bad number {tok:?}")));
         }
         let n = t.size();
-        let b = self.data.get(self.pos..self.pos + n).ok_or_else(|| PlyError::Body("unexpected end of data (truncated file?)".into()))?;
+        let b = self
+            .data
+            .get(self.pos..self.pos + n)
+            .ok_or_else(|| PlyError::Body("unexpected end of data (truncated file?)".into()))?;
         self.pos += n;
         let mut a = [0u8; 8];
         a[..n].copy_from_slice(b);
@@ -204,11 +208,13 @@ impl Body<'_> {
 /// coordinates, at least one triangle).
 pub fn parse_ply(data: &[u8]) -> Result<TriMesh, PlyError> {
     let (format, elements, start) = header(data)?;
-    let vi = elements.iter().position(|e| e.name == "vertex").ok_or_else(|| PlyError::Header("no vertex element".into()))?;
-    let fi = elements.iter().position(|e| e.name == "face").ok_or_else(|| PlyError::Header("no face element (a point cloud is not a surface)".into()))?;
-    let coord = |n: &str| {
-        elements[vi].props.iter().position(|p| matches!(p, Property::Scalar(name, _) if name == n))
-    };
+    let vi =
+        elements.iter().position(|e| e.name == "vertex").ok_or_else(|| PlyError::Header("no vertex element".into()))?;
+    let fi = elements
+        .iter()
+        .position(|e| e.name == "face")
+        .ok_or_else(|| PlyError::Header("no face element (a point cloud is not a surface)".into()))?;
+    let coord = |n: &str| elements[vi].props.iter().position(|p| matches!(p, Property::Scalar(name, _) if name == n));
     let (Some(px), Some(py), Some(pz)) = (coord("x"), coord("y"), coord("z")) else {
         return header_err("vertex element needs scalar properties x, y and z");
     };
@@ -223,7 +229,10 @@ pub fn parse_ply(data: &[u8]) -> Result<TriMesh, PlyError> {
         let min: usize = e.props.iter().map(|p| if let Property::Scalar(_, t) = p { t.size() } else { 1 }).sum();
         let min = if format == Format::Ascii { e.props.len() } else { min };
         if e.count.saturating_mul(min.max(1)) > body_len {
-            return Err(PlyError::Body(format!("element {} declares {} entries but the body has only {body_len} bytes", e.name, e.count)));
+            return Err(PlyError::Body(format!(
+                "element {} declares {} entries but the body has only {body_len} bytes",
+                e.name, e.count
+            )));
         }
     }
     let mut body = Body { data, pos: start, format };
@@ -262,7 +271,10 @@ pub fn parse_ply(data: &[u8]) -> Result<TriMesh, PlyError> {
                             }
                             let idx = |v: f64| -> Result<u32, PlyError> {
                                 if v < 0.0 || v >= elements[vi].count as f64 {
-                                    Err(PlyError::Mesh(format!("face {k}: vertex index {v} out of range (0..{})", elements[vi].count)))
+                                    Err(PlyError::Mesh(format!(
+                                        "face {k}: vertex index {v} out of range (0..{})",
+                                        elements[vi].count
+                                    )))
                                 } else {
                                     Ok(v as u32)
                                 }
@@ -322,7 +334,12 @@ mod tests {
     use super::*;
 
     fn quad() -> TriMesh {
-        let v = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(1.0, 1.0, 0.0), Point3::new(0.0, 1.0, 0.0)];
+        let v = vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(1.0, 1.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ];
         TriMesh { vertices: v, triangles: vec![[0, 1, 2], [0, 2, 3]] }
     }
 
@@ -365,7 +382,10 @@ mod tests {
         let good = write_binary_ply(&quad());
         assert_eq!(parse_ply(b"solid stl\n"), Err(PlyError::NotPly));
         assert!(matches!(parse_ply(&good[..good.len() - 3]), Err(PlyError::Body(_))));
-        assert!(matches!(parse_ply(b"ply\nformat binary_little_endian 1.0\nelement vertex 1\n"), Err(PlyError::Header(_))));
+        assert!(matches!(
+            parse_ply(b"ply\nformat binary_little_endian 1.0\nelement vertex 1\n"),
+            Err(PlyError::Header(_))
+        ));
         let no_faces = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n";
         assert!(matches!(parse_ply(no_faces), Err(PlyError::Header(m)) if m.contains("point cloud")));
         let bad_index = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n";

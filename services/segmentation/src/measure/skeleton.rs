@@ -18,7 +18,11 @@ impl Mask {
 
     /// Pixel `(x, y)`; outside the image is background.
     pub fn get(&self, x: isize, y: isize) -> bool {
-        x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height && self.data[y as usize * self.width + x as usize]
+        x >= 0
+            && y >= 0
+            && (x as usize) < self.width
+            && (y as usize) < self.height
+            && self.data[y as usize * self.width + x as usize]
     }
 
     /// Number of object pixels.
@@ -57,7 +61,11 @@ pub fn zhang_suen(mask: &Mask) -> Mask {
                     let b = p.iter().filter(|&&v| v).count();
                     let a = (0..8).filter(|&i| !p[i] && p[(i + 1) % 8]).count();
                     let (p2, p4, p6, p8) = (p[0], p[2], p[4], p[6]);
-                    let cond = if step == 0 { !(p2 && p4 && p6) && !(p4 && p6 && p8) } else { !(p2 && p4 && p8) && !(p2 && p6 && p8) };
+                    let cond = if step == 0 {
+                        !(p2 && p4 && p6) && !(p4 && p6 && p8)
+                    } else {
+                        !(p2 && p4 && p8) && !(p2 && p6 && p8)
+                    };
                     if (2..=6).contains(&b) && a == 1 && cond {
                         del.push(y as usize * m.width + x as usize);
                     }

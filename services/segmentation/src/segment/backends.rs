@@ -97,8 +97,15 @@ impl Backends {
         };
         match found {
             Some(s) => Ok(s),
-            None if requested.is_empty() => Err(Error::BackendUnavailable { name: name.into(), message: "not a known backend (check the configuration)".into() }),
-            None => Err(InvalidRequest::Other(format!("backend: unknown backend {name:?}; known: {}", self.names().join(", "))).into()),
+            None if requested.is_empty() => Err(Error::BackendUnavailable {
+                name: name.into(),
+                message: "not a known backend (check the configuration)".into(),
+            }),
+            None => Err(InvalidRequest::Other(format!(
+                "backend: unknown backend {name:?}; known: {}",
+                self.names().join(", ")
+            ))
+            .into()),
         }
     }
 
@@ -128,8 +135,14 @@ mod tests {
         let b = Backends::new("", None);
         assert!(b.check_default().is_ok());
         assert_eq!(b.select("", Mode::Region).map(|s| s.name().to_string()).ok().as_deref(), Some("geo-grabcut"));
-        assert_eq!(b.select("default", Mode::ThinStructure).map(|s| s.name().to_string()).ok().as_deref(), Some("thin"));
-        assert_eq!(b.select("grabcut", Mode::ThinStructure).map(|s| s.name().to_string()).ok().as_deref(), Some("grabcut"));
+        assert_eq!(
+            b.select("default", Mode::ThinStructure).map(|s| s.name().to_string()).ok().as_deref(),
+            Some("thin")
+        );
+        assert_eq!(
+            b.select("grabcut", Mode::ThinStructure).map(|s| s.name().to_string()).ok().as_deref(),
+            Some("grabcut")
+        );
         assert!(matches!(b.select("sam", Mode::Region), Err(Error::Invalid(_))));
         assert!(matches!(b.select("onnx", Mode::Region), Err(Error::BackendUnavailable { .. })));
         assert!(!b.names().contains(&"onnx"));

@@ -67,7 +67,9 @@ impl DecodedImages {
         let key = sim_segment::types::fnv(msg.encoding as u32, 0, &msg.data) ^ msg.data.len() as u64;
         {
             let mut e = self.entries.lock().unwrap_or_else(|p| p.into_inner());
-            if let Some(i) = e.iter().position(|(k, bytes, img)| *k == key && **bytes == msg.data && u64::from(img.width()) * u64::from(img.height()) <= max_pixels) {
+            if let Some(i) = e.iter().position(|(k, bytes, img)| {
+                *k == key && **bytes == msg.data && u64::from(img.width()) * u64::from(img.height()) <= max_pixels
+            }) {
                 let entry = e.remove(i);
                 let img = entry.2.clone();
                 e.push(entry);
@@ -86,15 +88,25 @@ impl DecodedImages {
 
 /// One `Segment` call on an already validated request; `max_pixels` caps the
 /// decoded image.
-pub fn compute(backends: &Backends, images: &DecodedImages, r: &pb::SegmentRequest, max_pixels: u64) -> Result<pb::SegmentResponse, Error> {
+pub fn compute(
+    backends: &Backends,
+    images: &DecodedImages,
+    r: &pb::SegmentRequest,
+    max_pixels: u64,
+) -> Result<pb::SegmentResponse, Error> {
     let mode = mode(r)?;
     let seg = backends.select(&r.backend, mode)?;
-    let image_msg = r.image.as_ref().ok_or_else(|| Error::from(convert::ConvertError::Missing { field: "image".into() }))?;
+    let image_msg =
+        r.image.as_ref().ok_or_else(|| Error::from(convert::ConvertError::Missing { field: "image".into() }))?;
     let (image, prev) = {
         let s = tracing::info_span!("segmentation.segment.decode", cached = tracing::field::Empty).entered();
         let (image, cached) = images.decode(image_msg, max_pixels)?;
         s.record("cached", cached);
-        let prev = r.previous_mask.as_ref().map(|m| codec::decode_mask("previous_mask", m, image.width(), image.height())).transpose()?;
+        let prev = r
+            .previous_mask
+            .as_ref()
+            .map(|m| codec::decode_mask("previous_mask", m, image.width(), image.height()))
+            .transpose()?;
         (image, prev)
     };
     let (w, h) = (image.width(), image.height());
@@ -104,7 +116,8 @@ pub fn compute(backends: &Backends, images: &DecodedImages, r: &pb::SegmentReque
         seeds::resolve(r, w, h, roi)?
     };
     let out = {
-        let _s = tracing::info_span!("segmentation.segment.backend", backend = seg.name(), width = w, height = h).entered();
+        let _s =
+            tracing::info_span!("segmentation.segment.backend", backend = seg.name(), width = w, height = h).entered();
         seg.segment(&SegmentInput { image: &image, seeds: &resolved.seeds, prev_mask: prev.as_ref(), roi, mode })?
     };
     let tol = if r.simplify_tolerance_px > 0.0 { r.simplify_tolerance_px } else { DEFAULT_SIMPLIFY_TOLERANCE_PX };

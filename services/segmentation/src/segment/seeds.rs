@@ -44,7 +44,10 @@ impl Projector {
         let p = p.ok_or_else(|| invalid("projection: required for 3D seeds".into()))?;
         let k = convert::pinhole("projection.camera", p.camera.as_ref())?;
         if (k.width, k.height) != (w, h) {
-            return Err(invalid(format!("projection.camera: intrinsics are for {}x{}, the image is {w}x{h}", k.width, k.height)));
+            return Err(invalid(format!(
+                "projection.camera: intrinsics are for {}x{}, the image is {w}x{h}",
+                k.width, k.height
+            )));
         }
         let pose = convert::rigid("projection.camera_pose", p.camera_pose.as_ref())?;
         let seed_to_map = match &p.seed_frame_to_map {
@@ -91,7 +94,8 @@ pub fn resolve(r: &pb::SegmentRequest, w: u32, h: u32, roi: Option<Roi>) -> Resu
     let projector = if needs_projection { Some(Projector::new(r.projection.as_ref(), w, h)?) } else { None };
     let mut out = Resolved::default();
     for (i, s) in r.seeds.iter().enumerate() {
-        let positive = convert::enum_value::<pb::SeedLabel>(&format!("seeds[{i}].label"), s.label, false)? == pb::SeedLabel::Positive;
+        let positive = convert::enum_value::<pb::SeedLabel>(&format!("seeds[{i}].label"), s.label, false)?
+            == pb::SeedLabel::Positive;
         let px = match (&s.position, &projector) {
             (Some(pb::seed::Position::Pixel(p)), _) => Point2::new(p.x, p.y),
             (Some(pb::seed::Position::Point(p)), Some(proj)) => {
@@ -130,7 +134,11 @@ pub fn resolve(r: &pb::SegmentRequest, w: u32, h: u32, roi: Option<Roi>) -> Resu
 /// The request's ROI, which must lie inside the `w` x `h` image.
 pub fn roi(r: Option<&pb::PixelRect>, w: u32, h: u32) -> Result<Option<Roi>, Error> {
     let Some(r) = r else { return Ok(None) };
-    if r.width == 0 || r.height == 0 || u64::from(r.x) + u64::from(r.width) > u64::from(w) || u64::from(r.y) + u64::from(r.height) > u64::from(h) {
+    if r.width == 0
+        || r.height == 0
+        || u64::from(r.x) + u64::from(r.width) > u64::from(w)
+        || u64::from(r.y) + u64::from(r.height) > u64::from(h)
+    {
         return Err(invalid(format!(
             "region_of_interest: {}x{} at ({}, {}) does not lie inside the {w}x{h} image",
             r.width, r.height, r.x, r.y
@@ -146,7 +154,12 @@ mod tests {
     #[test]
     fn projection_matches_the_camera_with_distortion() {
         let k = pb::PinholeIntrinsics {
-            fx: 400.0, fy: 400.0, cx: 160.0, cy: 120.0, width: 320, height: 240,
+            fx: 400.0,
+            fy: 400.0,
+            cx: 160.0,
+            cy: 120.0,
+            width: 320,
+            height: 240,
             distortion: Some(pb::Distortion { k1: -0.2, k2: 0.05, p1: 0.001, p2: -0.001, k3: 0.0 }),
         };
         let pose = Isometry3::translation(1.0, 0.0, 0.0);

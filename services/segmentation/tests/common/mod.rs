@@ -11,7 +11,9 @@ use sim_scene::{Quad, Scene, SceneBuilder, Texture};
 /// through pixel corners (its shoelace area equals the region's pixel count),
 /// collinear corners removed. Pixel `(x, y)` covers `[x-½, x+½] x [y-½, y+½]`.
 pub fn pixel_contour(mask: &[u8], w: usize, h: usize) -> Vec<Point2<f64>> {
-    let on = |x: isize, y: isize| x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && mask[y as usize * w + x as usize] > 0;
+    let on = |x: isize, y: isize| {
+        x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && mask[y as usize * w + x as usize] > 0
+    };
     // Directed boundary edges between corner points (corner (i, j) = (i-½, j-½)),
     // object on the left when walking with y down (clockwise on screen).
     let mut next = std::collections::HashMap::new();
@@ -93,8 +95,10 @@ pub fn crack_scene(length: f64, width: f64, angle_rad: f64) -> CrackScene {
     let frame = decal_frame(center, &Vector3::x(), &Vector3::z()).expect("frame");
     let (c, s) = (angle_rad.cos(), angle_rad.sin());
     let (hl, hw) = (0.5 * length, 0.5 * width);
-    let poly = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)].map(|(u, v)| Point2::new(c * u - s * v, s * u + c * v)).to_vec();
-    let crack_id = b.add_decal("crack", t_crack, wall_id, frame, poly, Point2::new(-hl, -hl), [length, length]).expect("decal");
+    let poly =
+        [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)].map(|(u, v)| Point2::new(c * u - s * v, s * u + c * v)).to_vec();
+    let crack_id =
+        b.add_decal("crack", t_crack, wall_id, frame, poly, Point2::new(-hl, -hl), [length, length]).expect("decal");
     CrackScene { scene: b.build(), crack_id, center }
 }
 

@@ -96,14 +96,20 @@ impl MapStoreService for MemoryMapStore {
         get(&self.data().alignments, &r.get_ref().name)
     }
 
-    async fn list_panoramas(&self, r: Request<pb::ListPanoramasRequest>) -> Result<Response<pb::ListPanoramasResponse>, Status> {
+    async fn list_panoramas(
+        &self,
+        r: Request<pb::ListPanoramasRequest>,
+    ) -> Result<Response<pb::ListPanoramasResponse>, Status> {
         self.check("ListPanoramas", &r, &r.get_ref().parent)?;
         let prefix = format!("{}/panoramas/", r.get_ref().parent);
         let panoramas = self.data().panoramas.values().filter(|p| p.name.starts_with(&prefix)).cloned().collect();
         Ok(Response::new(pb::ListPanoramasResponse { panoramas, next_page_token: String::new() }))
     }
 
-    async fn list_annotations(&self, r: Request<pb::ListAnnotationsRequest>) -> Result<Response<pb::ListAnnotationsResponse>, Status> {
+    async fn list_annotations(
+        &self,
+        r: Request<pb::ListAnnotationsRequest>,
+    ) -> Result<Response<pb::ListAnnotationsResponse>, Status> {
         self.check("ListAnnotations", &r, &r.get_ref().parent)?;
         let prefix = format!("{}/annotations/", r.get_ref().parent);
         let annotations = self.data().annotations.values().filter(|a| a.name.starts_with(&prefix)).cloned().collect();
@@ -116,7 +122,10 @@ impl MapStoreService for MemoryMapStore {
         d.annotations.get(&r.get_ref().name).cloned().map(Response::new).ok_or_else(|| Status::not_found("annotation"))
     }
 
-    async fn create_annotation(&self, r: Request<pb::CreateAnnotationRequest>) -> Result<Response<pb::Annotation>, Status> {
+    async fn create_annotation(
+        &self,
+        r: Request<pb::CreateAnnotationRequest>,
+    ) -> Result<Response<pb::Annotation>, Status> {
         let p = self.check("CreateAnnotation", &r, &r.get_ref().parent)?;
         let req = r.into_inner();
         let mut d = self.data();
@@ -129,7 +138,8 @@ impl MapStoreService for MemoryMapStore {
         if d.annotations.contains_key(&name) {
             return Err(Status::already_exists(name));
         }
-        let a = pb::Annotation { name: name.clone(), author: p.subject, version: 1, ..req.annotation.unwrap_or_default() };
+        let a =
+            pb::Annotation { name: name.clone(), author: p.subject, version: 1, ..req.annotation.unwrap_or_default() };
         d.annotations.insert(name.clone(), a.clone());
         if !req.request_id.is_empty() {
             d.requests.insert(req.request_id, name);
@@ -137,7 +147,10 @@ impl MapStoreService for MemoryMapStore {
         Ok(Response::new(a))
     }
 
-    async fn update_annotation(&self, r: Request<pb::UpdateAnnotationRequest>) -> Result<Response<pb::Annotation>, Status> {
+    async fn update_annotation(
+        &self,
+        r: Request<pb::UpdateAnnotationRequest>,
+    ) -> Result<Response<pb::Annotation>, Status> {
         let incoming = r.get_ref().annotation.clone().unwrap_or_default();
         self.check("UpdateAnnotation", &r, &incoming.name)?;
         let mut d = self.data();
@@ -157,7 +170,10 @@ impl MapStoreService for MemoryMapStore {
         Ok(Response::new(stored.clone()))
     }
 
-    async fn delete_annotation(&self, r: Request<pb::DeleteAnnotationRequest>) -> Result<Response<pb::DeleteAnnotationResponse>, Status> {
+    async fn delete_annotation(
+        &self,
+        r: Request<pb::DeleteAnnotationRequest>,
+    ) -> Result<Response<pb::DeleteAnnotationResponse>, Status> {
         self.check("DeleteAnnotation", &r, &r.get_ref().name)?;
         let mut d = self.data();
         let req = r.get_ref();
@@ -169,11 +185,17 @@ impl MapStoreService for MemoryMapStore {
         Ok(Response::new(pb::DeleteAnnotationResponse {}))
     }
 
-    async fn upload_map_asset(&self, _r: Request<Streaming<pb::UploadMapAssetRequest>>) -> Result<Response<pb::MapAsset>, Status> {
+    async fn upload_map_asset(
+        &self,
+        _r: Request<Streaming<pb::UploadMapAssetRequest>>,
+    ) -> Result<Response<pb::MapAsset>, Status> {
         Err(Status::unimplemented("memory map store: upload_map_asset"))
     }
 
-    async fn download_map_asset(&self, _r: Request<pb::DownloadMapAssetRequest>) -> Result<Response<Self::DownloadMapAssetStream>, Status> {
+    async fn download_map_asset(
+        &self,
+        _r: Request<pb::DownloadMapAssetRequest>,
+    ) -> Result<Response<Self::DownloadMapAssetStream>, Status> {
         Err(Status::unimplemented("memory map store: download_map_asset"))
     }
 
@@ -193,11 +215,17 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("update_site"))
     }
 
-    async fn delete_site(&self, _r: Request<pb::DeleteSiteRequest>) -> Result<Response<pb::DeleteSiteResponse>, Status> {
+    async fn delete_site(
+        &self,
+        _r: Request<pb::DeleteSiteRequest>,
+    ) -> Result<Response<pb::DeleteSiteResponse>, Status> {
         Err(unimplemented("delete_site"))
     }
 
-    async fn create_structure(&self, _r: Request<pb::CreateStructureRequest>) -> Result<Response<pb::Structure>, Status> {
+    async fn create_structure(
+        &self,
+        _r: Request<pb::CreateStructureRequest>,
+    ) -> Result<Response<pb::Structure>, Status> {
         Err(unimplemented("create_structure"))
     }
 
@@ -205,15 +233,24 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("get_structure"))
     }
 
-    async fn list_structures(&self, _r: Request<pb::ListStructuresRequest>) -> Result<Response<pb::ListStructuresResponse>, Status> {
+    async fn list_structures(
+        &self,
+        _r: Request<pb::ListStructuresRequest>,
+    ) -> Result<Response<pb::ListStructuresResponse>, Status> {
         Err(unimplemented("list_structures"))
     }
 
-    async fn update_structure(&self, _r: Request<pb::UpdateStructureRequest>) -> Result<Response<pb::Structure>, Status> {
+    async fn update_structure(
+        &self,
+        _r: Request<pb::UpdateStructureRequest>,
+    ) -> Result<Response<pb::Structure>, Status> {
         Err(unimplemented("update_structure"))
     }
 
-    async fn delete_structure(&self, _r: Request<pb::DeleteStructureRequest>) -> Result<Response<pb::DeleteStructureResponse>, Status> {
+    async fn delete_structure(
+        &self,
+        _r: Request<pb::DeleteStructureRequest>,
+    ) -> Result<Response<pb::DeleteStructureResponse>, Status> {
         Err(unimplemented("delete_structure"))
     }
 
@@ -225,11 +262,17 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("get_element"))
     }
 
-    async fn list_elements(&self, _r: Request<pb::ListElementsRequest>) -> Result<Response<pb::ListElementsResponse>, Status> {
+    async fn list_elements(
+        &self,
+        _r: Request<pb::ListElementsRequest>,
+    ) -> Result<Response<pb::ListElementsResponse>, Status> {
         Err(unimplemented("list_elements"))
     }
 
-    async fn delete_element(&self, _r: Request<pb::DeleteElementRequest>) -> Result<Response<pb::DeleteElementResponse>, Status> {
+    async fn delete_element(
+        &self,
+        _r: Request<pb::DeleteElementRequest>,
+    ) -> Result<Response<pb::DeleteElementResponse>, Status> {
         Err(unimplemented("delete_element"))
     }
 
@@ -249,7 +292,10 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("delete_map"))
     }
 
-    async fn create_anchor_record(&self, _r: Request<pb::CreateAnchorRecordRequest>) -> Result<Response<pb::Anchor>, Status> {
+    async fn create_anchor_record(
+        &self,
+        _r: Request<pb::CreateAnchorRecordRequest>,
+    ) -> Result<Response<pb::Anchor>, Status> {
         Err(unimplemented("create_anchor_record"))
     }
 
@@ -257,7 +303,10 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("get_anchor"))
     }
 
-    async fn list_anchors(&self, _r: Request<pb::ListAnchorsRequest>) -> Result<Response<pb::ListAnchorsResponse>, Status> {
+    async fn list_anchors(
+        &self,
+        _r: Request<pb::ListAnchorsRequest>,
+    ) -> Result<Response<pb::ListAnchorsResponse>, Status> {
         Err(unimplemented("list_anchors"))
     }
 
@@ -265,7 +314,10 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("update_anchor"))
     }
 
-    async fn delete_anchor(&self, _r: Request<pb::DeleteAnchorRequest>) -> Result<Response<pb::DeleteAnchorResponse>, Status> {
+    async fn delete_anchor(
+        &self,
+        _r: Request<pb::DeleteAnchorRequest>,
+    ) -> Result<Response<pb::DeleteAnchorResponse>, Status> {
         Err(unimplemented("delete_anchor"))
     }
 
@@ -277,31 +329,52 @@ impl MapStoreService for MemoryMapStore {
         Err(unimplemented("get_panorama"))
     }
 
-    async fn delete_panorama(&self, _r: Request<pb::DeletePanoramaRequest>) -> Result<Response<pb::DeletePanoramaResponse>, Status> {
+    async fn delete_panorama(
+        &self,
+        _r: Request<pb::DeletePanoramaRequest>,
+    ) -> Result<Response<pb::DeletePanoramaResponse>, Status> {
         Err(unimplemented("delete_panorama"))
     }
 
-    async fn create_inspection(&self, _r: Request<pb::CreateInspectionRequest>) -> Result<Response<pb::Inspection>, Status> {
+    async fn create_inspection(
+        &self,
+        _r: Request<pb::CreateInspectionRequest>,
+    ) -> Result<Response<pb::Inspection>, Status> {
         Err(unimplemented("create_inspection"))
     }
 
-    async fn list_inspections(&self, _r: Request<pb::ListInspectionsRequest>) -> Result<Response<pb::ListInspectionsResponse>, Status> {
+    async fn list_inspections(
+        &self,
+        _r: Request<pb::ListInspectionsRequest>,
+    ) -> Result<Response<pb::ListInspectionsResponse>, Status> {
         Err(unimplemented("list_inspections"))
     }
 
-    async fn update_inspection(&self, _r: Request<pb::UpdateInspectionRequest>) -> Result<Response<pb::Inspection>, Status> {
+    async fn update_inspection(
+        &self,
+        _r: Request<pb::UpdateInspectionRequest>,
+    ) -> Result<Response<pb::Inspection>, Status> {
         Err(unimplemented("update_inspection"))
     }
 
-    async fn delete_inspection(&self, _r: Request<pb::DeleteInspectionRequest>) -> Result<Response<pb::DeleteInspectionResponse>, Status> {
+    async fn delete_inspection(
+        &self,
+        _r: Request<pb::DeleteInspectionRequest>,
+    ) -> Result<Response<pb::DeleteInspectionResponse>, Status> {
         Err(unimplemented("delete_inspection"))
     }
 
-    async fn create_alignment(&self, _r: Request<pb::CreateAlignmentRequest>) -> Result<Response<pb::Alignment>, Status> {
+    async fn create_alignment(
+        &self,
+        _r: Request<pb::CreateAlignmentRequest>,
+    ) -> Result<Response<pb::Alignment>, Status> {
         Err(unimplemented("create_alignment"))
     }
 
-    async fn list_alignments(&self, _r: Request<pb::ListAlignmentsRequest>) -> Result<Response<pb::ListAlignmentsResponse>, Status> {
+    async fn list_alignments(
+        &self,
+        _r: Request<pb::ListAlignmentsRequest>,
+    ) -> Result<Response<pb::ListAlignmentsResponse>, Status> {
         Err(unimplemented("list_alignments"))
     }
 }

@@ -8,8 +8,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use sim_kit::principal::{Principal, Role, Verifier, PRINCIPAL_HEADER, SIGNATURE_HEADER};
 use sim_kit::CancellationToken;
+use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
 use sim_proto::v1::join_response::Message as Out;
@@ -42,7 +42,12 @@ pub fn a_robot() -> Isometry3<f64> {
 }
 
 pub fn principal(sites: &[&str]) -> Principal {
-    Principal { subject: "tokens/t1".into(), role: Role::Inspector, sites: sites.iter().map(|s| s.to_string()).collect(), issued_at: 0 }
+    Principal {
+        subject: "tokens/t1".into(),
+        role: Role::Inspector,
+        sites: sites.iter().map(|s| s.to_string()).collect(),
+        issued_at: 0,
+    }
 }
 
 /// Signs the principal into every call, as the gateway does.
@@ -111,7 +116,11 @@ impl Harness {
     }
 
     /// Starts a session server with the in-process bus `bus`.
-    pub async fn session(&self, config: sim_session::Config, bus: Arc<dyn sim_session::bus::Bus>) -> (String, Arc<sim_session::Stats>) {
+    pub async fn session(
+        &self,
+        config: sim_session::Config,
+        bus: Arc<dyn sim_session::bus::Bus>,
+    ) -> (String, Arc<sim_session::Stats>) {
         let built = sim_session::build_with_bus(&config, Verifier::new(SECRET.to_vec()), bus).expect("build");
         self.serve(built).await
     }
@@ -235,7 +244,10 @@ pub fn point_annotation(p: Point3<f64>, notes: &str) -> pb::Annotation {
 pub fn create_op(op: &str, a: pb::Annotation) -> In {
     In::Annotation(pb::AnnotationOperation {
         operation_id: op.into(),
-        operation: Some(pb::annotation_operation::Operation::Create(pb::AnnotationCreate { annotation_id: String::new(), annotation: Some(a) })),
+        operation: Some(pb::annotation_operation::Operation::Create(pb::AnnotationCreate {
+            annotation_id: String::new(),
+            annotation: Some(a),
+        })),
     })
 }
 

@@ -10,7 +10,6 @@
 //!   bridge localized against RGB-D anchors; its pose error against the exact
 //!   rendering pose.
 
-
 use nalgebra::Isometry3;
 use serde_json::{Value, json};
 use sim_geometry::camera::{Equirectangular, PinholeCamera};
@@ -30,7 +29,10 @@ fn png(data: Vec<u8>) -> Option<pb::EncodedImage> {
 }
 
 fn err(est: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f64) {
-    ((est.translation.vector - truth.translation.vector).norm() * 100.0, (est.rotation.inverse() * truth.rotation).angle().to_degrees())
+    (
+        (est.translation.vector - truth.translation.vector).norm() * 100.0,
+        (est.rotation.inverse() * truth.rotation).angle().to_degrees(),
+    )
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -38,14 +40,32 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     v.get(v.len() / 2).copied()
 }
 
-async fn new_map(ms: &mut MapStoreServiceClient<Channel>, tok: &str, site: &str, id: &str, name: &str) -> anyhow::Result<String> {
-    let map = pb::Map { display_name: name.into(), kind: pb::MapKind::PointCloud as i32, frame: "m_r".into(), ..Default::default() };
-    let req = pb::CreateMapRequest { parent: site.into(), map: Some(map), map_id: id.into(), request_id: String::new() };
+async fn new_map(
+    ms: &mut MapStoreServiceClient<Channel>,
+    tok: &str,
+    site: &str,
+    id: &str,
+    name: &str,
+) -> anyhow::Result<String> {
+    let map = pb::Map {
+        display_name: name.into(),
+        kind: pb::MapKind::PointCloud as i32,
+        frame: "m_r".into(),
+        ..Default::default()
+    };
+    let req =
+        pb::CreateMapRequest { parent: site.into(), map: Some(map), map_id: id.into(), request_id: String::new() };
     Ok(ms.create_map(authed(tok, req)?).await?.into_inner().name)
 }
 
 /// Localizes `query` (ORB) and returns the estimated `T_cq^mr` when localized.
-async fn localize(loc: &mut Loc, tok: &str, map: &str, image: Vec<u8>, k: &pb::PinholeIntrinsics) -> anyhow::Result<(Option<Isometry3<f64>>, pb::LocalizeResponse)> {
+async fn localize(
+    loc: &mut Loc,
+    tok: &str,
+    map: &str,
+    image: Vec<u8>,
+    k: &pb::PinholeIntrinsics,
+) -> anyhow::Result<(Option<Isometry3<f64>>, pb::LocalizeResponse)> {
     let req = pb::LocalizeRequest {
         map: map.into(),
         image: png(image),
@@ -66,8 +86,17 @@ fn intrinsics(c: &PinholeCamera) -> pb::PinholeIntrinsics {
 }
 
 /// An RGB-D anchor of the rendered bridge at `pose` (1.5 cm depth noise).
-async fn rendered_anchor(loc: &mut Loc, tok: &str, map: &str, scene: &sim_scene::Scene, cam: &PinholeCamera, pose: &Isometry3<f64>, seed: u64) -> anyhow::Result<pb::Anchor> {
-    let opts = RenderOptions { noise: Some(SensorNoise { rgb_sigma: 2.0, depth_sigma_m: 0.015, seed }), ..Default::default() };
+async fn rendered_anchor(
+    loc: &mut Loc,
+    tok: &str,
+    map: &str,
+    scene: &sim_scene::Scene,
+    cam: &PinholeCamera,
+    pose: &Isometry3<f64>,
+    seed: u64,
+) -> anyhow::Result<pb::Anchor> {
+    let opts =
+        RenderOptions { noise: Some(SensorNoise { rgb_sigma: 2.0, depth_sigma_m: 0.015, seed }), ..Default::default() };
     let f = render_pinhole(scene, cam, pose, &opts);
     let depth = pb::DepthImage {
         encoding: pb::DepthEncoding::RawF32Le as i32,
@@ -82,7 +111,11 @@ async fn rendered_anchor(loc: &mut Loc, tok: &str, map: &str, scene: &sim_scene:
         camera: Some(intrinsics(cam)),
         reference_pose: Some(rigid_to_pb("c_r", "m_r", pose)),
     };
-    let req = pb::CreateAnchorRequest { parent: map.into(), source: Some(pb::create_anchor_request::Source::Rgbd(view)), ..Default::default() };
+    let req = pb::CreateAnchorRequest {
+        parent: map.into(),
+        source: Some(pb::create_anchor_request::Source::Rgbd(view)),
+        ..Default::default()
+    };
     Ok(loc.create_anchor(authed(tok, req)?).await?.into_inner())
 }
 
@@ -90,8 +123,12 @@ async fn rendered_anchor(loc: &mut Loc, tok: &str, map: &str, scene: &sim_scene:
 /// within 5 cm / 5° and the panorama within 10 cm / 2°.
 pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Value> {
     let mut ms = MapStoreServiceClient::new(channel.clone());
-    let mut loc = LocalizationServiceClient::new(channel).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
-    let bridge = sim_scene::library::bridge_abutment_with(&sim_scene::library::BridgeConfig { use_photos: false, ..Default::default() })?;
+    let mut loc =
+        LocalizationServiceClient::new(channel).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
+    let bridge = sim_scene::library::bridge_abutment_with(&sim_scene::library::BridgeConfig {
+        use_photos: false,
+        ..Default::default()
+    })?;
     let orbit = bridge.trajectory(72);
 
     // 1. SSL: anchors from reference frames, queries localized by retrieval.
@@ -105,16 +142,24 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
         let mut anchors = 0;
         for w in refs.windows(2) {
             let posed = |i: usize| -> anyhow::Result<pb::PosedImage> {
-                Ok(pb::PosedImage { image: png(std::fs::read(&seq.frames[i].rgb)?), camera: Some(camera.clone()), pose: Some(rigid_to_pb("c_r", "m_r", &seq.frames[i].pose)) })
+                Ok(pb::PosedImage {
+                    image: png(std::fs::read(&seq.frames[i].rgb)?),
+                    camera: Some(camera.clone()),
+                    pose: Some(rigid_to_pb("c_r", "m_r", &seq.frames[i].pose)),
+                })
             };
-            let source = pb::create_anchor_request::Source::PosedImages(pb::PosedImages { images: vec![posed(w[0])?, posed(w[1])?] });
+            let source = pb::create_anchor_request::Source::PosedImages(pb::PosedImages {
+                images: vec![posed(w[0])?, posed(w[1])?],
+            });
             let req = pb::CreateAnchorRequest { parent: ssl_map.clone(), source: Some(source), ..Default::default() };
             match loc.create_anchor(authed(tok, req)?).await {
                 Ok(_) => anchors += 1,
                 Err(e) => println!("  anchor from frames {},{}: {} ({:?})", w[0], w[1], e.message(), e.code()),
             }
         }
-        println!("  {anchors} anchors from TUM fr2_desk reference frames (even frames, triangulated with ground-truth poses)");
+        println!(
+            "  {anchors} anchors from TUM fr2_desk reference frames (even frames, triangulated with ground-truth poses)"
+        );
         for q in (1..seq.frames.len()).step_by(2) {
             queries += 1;
             let (pose, r) = localize(&mut loc, tok, &ssl_map, std::fs::read(&seq.frames[q].rgb)?, &camera).await?;
@@ -123,14 +168,21 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
                     let (dt, dr) = err(&p, &seq.frames[q].pose);
                     good += usize::from(dt < 5.0 && dr < 5.0);
                     errs.push((dt, dr));
-                    println!("  query frame {q:>2}: {dt:5.2} cm {dr:5.2}° vs ground truth ({} inliers, {} anchors)", r.inlier_count, r.anchors_used.len());
+                    println!(
+                        "  query frame {q:>2}: {dt:5.2} cm {dr:5.2}° vs ground truth ({} inliers, {} anchors)",
+                        r.inlier_count,
+                        r.anchors_used.len()
+                    );
                 }
                 None => println!("  query frame {q:>2}: not localized: {}", r.message),
             }
         }
         "tum_fr2_desk"
     } else {
-        println!("  skipped: no data (using rendered scene) — {} not found", sim_data::root().join("tum_fr2_desk").display());
+        println!(
+            "  skipped: no data (using rendered scene) — {} not found",
+            sim_data::root().join("tum_fr2_desk").display()
+        );
         let cam = PinholeCamera::from_hfov(640, 480, 60.0);
         for i in [0usize, 2, 4] {
             rendered_anchor(&mut loc, tok, &ssl_map, &bridge.scene, &cam, &orbit[i], i as u64).await?;
@@ -138,7 +190,8 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
         for q in [1usize, 3] {
             queries += 1;
             let f = render_pinhole(&bridge.scene, &cam, &orbit[q], &RenderOptions::default());
-            let (pose, r) = localize(&mut loc, tok, &ssl_map, png_rgb(&f.rgb, f.width, f.height)?, &intrinsics(&cam)).await?;
+            let (pose, r) =
+                localize(&mut loc, tok, &ssl_map, png_rgb(&f.rgb, f.width, f.height)?, &intrinsics(&cam)).await?;
             match pose {
                 Some(p) => {
                     let (dt, dr) = err(&p, &orbit[q]);
@@ -168,7 +221,12 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
     }
     let pano_pose = orbit[1];
     let f = render_equirect(&bridge.scene, &Equirectangular::new(1024, 512), &pano_pose, &RenderOptions::default());
-    let req = pb::LocalizePanoramaRequest { map: pano_map.clone(), image: png(png_rgb(&f.rgb, f.width, f.height)?), cubemap_faces: 4, ..Default::default() };
+    let req = pb::LocalizePanoramaRequest {
+        map: pano_map.clone(),
+        image: png(png_rgb(&f.rgb, f.width, f.height)?),
+        cubemap_faces: 4,
+        ..Default::default()
+    };
     let out = loc.localize_panorama(authed(tok, req)?).await?.into_inner();
     let res = out.result.unwrap_or_default();
     let pano_err = match res.query_pose.as_ref().filter(|_| res.verdict == pb::LocalizationVerdict::Localized as i32) {

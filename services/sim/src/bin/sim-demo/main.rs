@@ -13,9 +13,9 @@ use serde_json::json;
 use sim_proto::v1 as pb;
 use sim_proto::v1::admin_service_client::AdminServiceClient;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
+use tonic::Request;
 use tonic::metadata::MetadataValue;
 use tonic::transport::Channel;
-use tonic::Request;
 use tonic_health::pb::health_client::HealthClient;
 
 #[derive(Debug, Parser)]
@@ -83,7 +83,8 @@ async fn main() -> anyhow::Result<()> {
 
     // 1. Health of every service through the gateway (wait until all serve).
     let mut health = HealthClient::new(channel.clone());
-    let services = ["sim.v1.MapStoreService", "sim.v1.LocalizationService", "sim.v1.SegmentationService", "sim.v1.SessionService"];
+    let services =
+        ["sim.v1.MapStoreService", "sim.v1.LocalizationService", "sim.v1.SegmentationService", "sim.v1.SessionService"];
     let mut statuses = serde_json::Map::new();
     for s in services {
         let mut status = 0;
@@ -122,68 +123,110 @@ async fn main() -> anyhow::Result<()> {
     };
     let site = ms.create_site(authed(tok, create_site.clone())?).await?.into_inner();
     let retry = ms.create_site(authed(tok, create_site)?).await?.into_inner();
-    println!("  site {} created; retried create returned the same site: {}", site.name, retry.name == site.name && retry.create_time == site.create_time);
+    println!(
+        "  site {} created; retried create returned the same site: {}",
+        site.name,
+        retry.name == site.name && retry.create_time == site.create_time
+    );
     let structure = ms
-        .create_structure(authed(tok, pb::CreateStructureRequest {
-            parent: site.name.clone(),
-            structure: Some(pb::Structure { display_name: "Pier 2 bridge".into(), structure_type: "bridge".into(), ..Default::default() }),
-            structure_id: "bridge".into(),
-            request_id: format!("{run}-structure"),
-        })?)
+        .create_structure(authed(
+            tok,
+            pb::CreateStructureRequest {
+                parent: site.name.clone(),
+                structure: Some(pb::Structure {
+                    display_name: "Pier 2 bridge".into(),
+                    structure_type: "bridge".into(),
+                    ..Default::default()
+                }),
+                structure_id: "bridge".into(),
+                request_id: format!("{run}-structure"),
+            },
+        )?)
         .await?
         .into_inner();
     let map = ms
-        .create_map(authed(tok, pb::CreateMapRequest {
-            parent: site.name.clone(),
-            map: Some(pb::Map { display_name: "Robot SLAM map".into(), kind: pb::MapKind::Mesh as i32, frame: "m_r".into(), ..Default::default() }),
-            map_id: "slam".into(),
-            request_id: format!("{run}-map"),
-        })?)
+        .create_map(authed(
+            tok,
+            pb::CreateMapRequest {
+                parent: site.name.clone(),
+                map: Some(pb::Map {
+                    display_name: "Robot SLAM map".into(),
+                    kind: pb::MapKind::Mesh as i32,
+                    frame: "m_r".into(),
+                    ..Default::default()
+                }),
+                map_id: "slam".into(),
+                request_id: format!("{run}-map"),
+            },
+        )?)
         .await?
         .into_inner();
     let inspection = ms
-        .create_inspection(authed(tok, pb::CreateInspectionRequest {
-            parent: site.name.clone(),
-            inspection: Some(pb::Inspection {
-                structure: structure.name.clone(),
-                map: map.name.clone(),
-                display_name: "Annual inspection".into(),
-                state: pb::InspectionState::InProgress as i32,
-                ..Default::default()
-            }),
-            inspection_id: "2026-annual".into(),
-            request_id: format!("{run}-inspection"),
-        })?)
+        .create_inspection(authed(
+            tok,
+            pb::CreateInspectionRequest {
+                parent: site.name.clone(),
+                inspection: Some(pb::Inspection {
+                    structure: structure.name.clone(),
+                    map: map.name.clone(),
+                    display_name: "Annual inspection".into(),
+                    state: pb::InspectionState::InProgress as i32,
+                    ..Default::default()
+                }),
+                inspection_id: "2026-annual".into(),
+                request_id: format!("{run}-inspection"),
+            },
+        )?)
         .await?
         .into_inner();
     let ring = pb::Ring3 { points: vec![v(1.0, 0.0, 1.0), v(1.4, 0.0, 1.0), v(1.4, 0.0, 1.3), v(1.0, 0.0, 1.3)] };
     let annotation = ms
-        .create_annotation(authed(tok, pb::CreateAnnotationRequest {
-            parent: inspection.name.clone(),
-            annotation: Some(pb::Annotation {
-                defect_type: pb::DefectType::Spalling as i32,
-                geometry: Some(pb::annotation::Geometry::Boundary(pb::Polygon3 { frame: "m_r".into(), exterior: Some(ring), holes: vec![] })),
-                area_m2: 0.12,
-                condition_state: 2,
-                notes: "spalling on pier face".into(),
-                ..Default::default()
-            }),
-            annotation_id: String::new(),
-            request_id: format!("{run}-annotation"),
-        })?)
+        .create_annotation(authed(
+            tok,
+            pb::CreateAnnotationRequest {
+                parent: inspection.name.clone(),
+                annotation: Some(pb::Annotation {
+                    defect_type: pb::DefectType::Spalling as i32,
+                    geometry: Some(pb::annotation::Geometry::Boundary(pb::Polygon3 {
+                        frame: "m_r".into(),
+                        exterior: Some(ring),
+                        holes: vec![],
+                    })),
+                    area_m2: 0.12,
+                    condition_state: 2,
+                    notes: "spalling on pier face".into(),
+                    ..Default::default()
+                }),
+                annotation_id: String::new(),
+                request_id: format!("{run}-annotation"),
+            },
+        )?)
         .await?
         .into_inner();
-    let back = ms.get_annotation(authed(tok, pb::GetAnnotationRequest { name: annotation.name.clone() })?).await?.into_inner();
+    let back =
+        ms.get_annotation(authed(tok, pb::GetAnnotationRequest { name: annotation.name.clone() })?).await?.into_inner();
     let near = ms
-        .list_annotations(authed(tok, pb::ListAnnotationsRequest {
-            parent: format!("{}/inspections/-", site.name),
-            within_radius: Some(pb::RadiusFilter { center: Some(v(1.2, 0.0, 1.1)), radius_m: 1.0 }),
-            ..Default::default()
-        })?)
+        .list_annotations(authed(
+            tok,
+            pb::ListAnnotationsRequest {
+                parent: format!("{}/inspections/-", site.name),
+                within_radius: Some(pb::RadiusFilter { center: Some(v(1.2, 0.0, 1.1)), radius_m: 1.0 }),
+                ..Default::default()
+            },
+        )?)
         .await?
         .into_inner();
-    println!("  annotation {} stored (author {}, version {}), read back equal: {}", annotation.name, back.author, back.version, back == annotation);
-    println!("  asset-manager query: {} annotation(s) within 1 m of (1.2, 0, 1.1) across all inspections", near.annotations.len());
+    println!(
+        "  annotation {} stored (author {}, version {}), read back equal: {}",
+        annotation.name,
+        back.author,
+        back.version,
+        back == annotation
+    );
+    println!(
+        "  asset-manager query: {} annotation(s) within 1 m of (1.2, 0, 1.1) across all inspections",
+        near.annotations.len()
+    );
     steps.push(json!({
         "step": "map_store",
         "site": site.name, "structure": structure.name, "map": map.name,

@@ -5,7 +5,7 @@
 //! true area is exact.
 
 use nalgebra::{Point2, Point3, Vector3};
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use sim_geometry::camera::{Distortion, PinholeCamera};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
@@ -20,9 +20,19 @@ pub async fn run(channel: Channel, tok: &str, inspection: &str) -> anyhow::Resul
     let centre = Point3::from(centre);
     let distance = 2.5;
     let eye = centre + sp.normal.into_inner() * distance;
-    let pose = sim_scene::render::look_at(&eye, &centre, &Vector3::z()).ok_or_else(|| anyhow::anyhow!("degenerate camera pose"))?;
-    let camera = PinholeCamera { fx: 900.0, fy: 900.0, cx: 640.0, cy: 480.0, width: 1280, height: 960, distortion: Distortion::default() };
-    let frame = sim_scene::render::render_pinhole(&wall.scene, &camera, &pose, &sim_scene::render::RenderOptions::default());
+    let pose = sim_scene::render::look_at(&eye, &centre, &Vector3::z())
+        .ok_or_else(|| anyhow::anyhow!("degenerate camera pose"))?;
+    let camera = PinholeCamera {
+        fx: 900.0,
+        fy: 900.0,
+        cx: 640.0,
+        cy: 480.0,
+        width: 1280,
+        height: 960,
+        distortion: Distortion::default(),
+    };
+    let frame =
+        sim_scene::render::render_pinhole(&wall.scene, &camera, &pose, &sim_scene::render::RenderOptions::default());
 
     // Simulated clicks: the projected region centre (positive) and two wall
     // points well outside it (negative).
@@ -37,17 +47,24 @@ pub async fn run(channel: Channel, tok: &str, inspection: &str) -> anyhow::Resul
         seed(Point2::new(80.0, 80.0), pb::SeedLabel::Negative),
         seed(Point2::new(1200.0, 880.0), pb::SeedLabel::Negative),
     ];
-    let image = pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: png_rgb(&frame.rgb, frame.width, frame.height)? };
+    let image = pb::EncodedImage {
+        encoding: pb::ImageEncoding::Png as i32,
+        data: png_rgb(&frame.rgb, frame.width, frame.height)?,
+    };
     let mut seg = SegmentationServiceClient::new(channel);
-    let segmented = seg
-        .segment(authed(tok, pb::SegmentRequest { image: Some(image), seeds, ..Default::default() })?)
-        .await;
+    let segmented =
+        seg.segment(authed(tok, pb::SegmentRequest { image: Some(image), seeds, ..Default::default() })?).await;
     // Boundary: the segmented region when Segment is available, else the
     // rendered ground-truth mask's outline (said so in the report).
     let (boundary, source, iou) = match segmented {
         Ok(r) => {
             let r = r.into_inner();
-            let region = r.regions.iter().max_by_key(|g| g.pixel_area).cloned().ok_or_else(|| anyhow::anyhow!("segmentation found no region"))?;
+            let region = r
+                .regions
+                .iter()
+                .max_by_key(|g| g.pixel_area)
+                .cloned()
+                .ok_or_else(|| anyhow::anyhow!("segmentation found no region"))?;
             let truth = frame.mask_of(sp.surface_id);
             let iou = mask_iou(&r.mask.map(|m| m.data).unwrap_or_default(), &truth, frame.width, frame.height);
             (region.exterior.unwrap_or_default(), "segment", iou)
@@ -72,19 +89,34 @@ pub async fn run(channel: Channel, tok: &str, inspection: &str) -> anyhow::Resul
         rotation: Some(pb::Quaternion { w: q.w, x: q.i, y: q.j, z: q.k }),
         translation: Some(pb::Vector3 { x: t.x, y: t.y, z: t.z }),
     };
-    let k = pb::PinholeIntrinsics { fx: camera.fx, fy: camera.fy, cx: camera.cx, cy: camera.cy, width: camera.width, height: camera.height, distortion: None };
+    let k = pb::PinholeIntrinsics {
+        fx: camera.fx,
+        fy: camera.fy,
+        cx: camera.cx,
+        cy: camera.cy,
+        width: camera.width,
+        height: camera.height,
+        distortion: None,
+    };
     let resp = seg
-        .measure(authed(tok, pb::MeasureRequest {
-            boundary: Some(boundary),
-            camera: Some(k),
-            camera_pose: Some(camera_pose),
-            surface: Some(pb::measure_request::Surface::Mesh(mesh)),
-            kind: pb::MeasureKind::Area as i32,
-            annotation_parent: inspection.to_string(),
-            annotation: Some(pb::Annotation { defect_type: pb::DefectType::Spalling as i32, notes: "measured by the demo".into(), ..Default::default() }),
-            request_id: format!("{inspection}-measure"),
-            ..Default::default()
-        })?)
+        .measure(authed(
+            tok,
+            pb::MeasureRequest {
+                boundary: Some(boundary),
+                camera: Some(k),
+                camera_pose: Some(camera_pose),
+                surface: Some(pb::measure_request::Surface::Mesh(mesh)),
+                kind: pb::MeasureKind::Area as i32,
+                annotation_parent: inspection.to_string(),
+                annotation: Some(pb::Annotation {
+                    defect_type: pb::DefectType::Spalling as i32,
+                    notes: "measured by the demo".into(),
+                    ..Default::default()
+                }),
+                request_id: format!("{inspection}-measure"),
+                ..Default::default()
+            },
+        )?)
         .await?
         .into_inner();
     let err_pct = 100.0 * (resp.area_m2 - sp.area_m2) / sp.area_m2;

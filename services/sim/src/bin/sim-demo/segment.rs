@@ -34,7 +34,9 @@ fn grabcut() -> anyhow::Result<Option<(String, Image, Mask)>> {
     }
     let pairs = dataset_pairs(&dir)?;
     let want = std::env::var("SIM_DEMO_GRABCUT_IMAGE").ok();
-    let Some((name, ip, mp)) = pairs.into_iter().find(|p| want.as_ref().is_none_or(|w| *w == p.0)) else { return Ok(None) };
+    let Some((name, ip, mp)) = pairs.into_iter().find(|p| want.as_ref().is_none_or(|w| *w == p.0)) else {
+        return Ok(None);
+    };
     Ok(Some((format!("grabcut/{name}"), cvutil::load_image(&ip)?, cvutil::load_mask(&mp)?)))
 }
 
@@ -43,11 +45,15 @@ fn rendered() -> anyhow::Result<(String, Image, Mask)> {
     use nalgebra::{Point3, Vector3};
     let wall = sim_scene::library::spalling_wall(7, false)?;
     let sp = &wall.spalling;
-    let centre = Point3::from(sp.boundary_world.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / sp.boundary_world.len() as f64);
+    let centre = Point3::from(
+        sp.boundary_world.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / sp.boundary_world.len() as f64,
+    );
     let eye = centre + sp.normal.into_inner() * 2.2;
-    let pose = sim_scene::render::look_at(&eye, &centre, &Vector3::z()).ok_or_else(|| anyhow::anyhow!("degenerate camera pose"))?;
+    let pose = sim_scene::render::look_at(&eye, &centre, &Vector3::z())
+        .ok_or_else(|| anyhow::anyhow!("degenerate camera pose"))?;
     let camera = sim_geometry::camera::PinholeCamera::new(520.0, 520.0, 320.0, 240.0, 640, 480);
-    let frame = sim_scene::render::render_pinhole(&wall.scene, &camera, &pose, &sim_scene::render::RenderOptions::default());
+    let frame =
+        sim_scene::render::render_pinhole(&wall.scene, &camera, &pose, &sim_scene::render::RenderOptions::default());
     let bgr: Vec<u8> = frame.rgb.chunks_exact(3).flat_map(|c| [c[2], c[1], c[0]]).collect();
     let image = Image::from_bgr(frame.width, frame.height, bgr)?;
     let mask = Mask::from_bytes(frame.width, frame.height, frame.mask_of(sp.surface_id))?;
@@ -71,11 +77,16 @@ pub async fn run(channel: Channel, token: &str) -> anyhow::Result<Value> {
     for round in 1..=MAX_ROUNDS {
         let Some(click) = next_click(prev_mask.as_ref(), &truth)? else { break };
         let label = if click.is_positive() { pb::SeedLabel::Positive } else { pb::SeedLabel::Negative };
-        seeds.push(pb::Seed { label: label as i32, position: Some(pb::seed::Position::Pixel(pb::Point2 { x: f64::from(click.x), y: f64::from(click.y) })) });
+        seeds.push(pb::Seed {
+            label: label as i32,
+            position: Some(pb::seed::Position::Pixel(pb::Point2 { x: f64::from(click.x), y: f64::from(click.y) })),
+        });
         let req = pb::SegmentRequest {
             image: Some(png.clone()),
             seeds: seeds.clone(),
-            previous_mask: prev_png.take().map(|data| pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data }),
+            previous_mask: prev_png
+                .take()
+                .map(|data| pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data }),
             ..Default::default()
         };
         let t = Instant::now();
@@ -100,7 +111,12 @@ pub async fn run(channel: Channel, token: &str) -> anyhow::Result<Value> {
     }
     let last = ious.last().copied().unwrap_or(0.0);
     let ok = last >= OK_IOU;
-    println!("  segment: {name} ({}x{}), backend {backend}: IoU {last:.3} after {} click(s) (ok needs >= {OK_IOU})", image.width(), image.height(), ious.len());
+    println!(
+        "  segment: {name} ({}x{}), backend {backend}: IoU {last:.3} after {} click(s) (ok needs >= {OK_IOU})",
+        image.width(),
+        image.height(),
+        ious.len()
+    );
     Ok(json!({
         "step": "segment", "ok": ok, "image": name, "real_data": real, "backend": backend,
         "width": image.width(), "height": image.height(),

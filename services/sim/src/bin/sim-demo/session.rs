@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use sim_kit::convert;
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
@@ -21,8 +21,8 @@ use sim_proto::v1::join_response::Message as Out;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
 use sim_proto::v1::session_service_client::SessionServiceClient;
 use tokio::sync::mpsc;
-use tonic::transport::Channel;
 use tonic::Streaming;
+use tonic::transport::Channel;
 
 use crate::authed;
 
@@ -35,7 +35,10 @@ struct Peer {
 
 impl Peer {
     async fn send(&self, m: In) -> anyhow::Result<()> {
-        self.tx.send(pb::JoinRequest { message: Some(m) }).await.map_err(|_| anyhow::anyhow!("{}: stream closed", self.name))
+        self.tx
+            .send(pb::JoinRequest { message: Some(m) })
+            .await
+            .map_err(|_| anyhow::anyhow!("{}: stream closed", self.name))
     }
 
     /// The first message `f` accepts within 10 s.
@@ -57,7 +60,10 @@ impl Peer {
 }
 
 fn iso(t: [f64; 3], axis: Vector3<f64>, angle: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle))
+    Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle),
+    )
 }
 
 fn iso_of(t: Option<&pb::RigidTransform>) -> anyhow::Result<Isometry3<f64>> {
@@ -83,7 +89,15 @@ async fn join(ch: &Channel, tok: &str, name: &'static str, h: pb::Hello) -> anyh
     }
 }
 
-async fn alignment(ms: &mut MapStoreServiceClient<Channel>, tok: &str, site: &str, map: &str, id: &str, from: &str, t: &Isometry3<f64>) -> anyhow::Result<String> {
+async fn alignment(
+    ms: &mut MapStoreServiceClient<Channel>,
+    tok: &str,
+    site: &str,
+    map: &str,
+    id: &str,
+    from: &str,
+    t: &Isometry3<f64>,
+) -> anyhow::Result<String> {
     let a = pb::Alignment {
         map: map.into(),
         device_id: id.into(),
@@ -91,7 +105,12 @@ async fn alignment(ms: &mut MapStoreServiceClient<Channel>, tok: &str, site: &st
         inlier_count: 150,
         ..Default::default()
     };
-    let req = pb::CreateAlignmentRequest { parent: site.into(), alignment: Some(a), alignment_id: id.into(), request_id: String::new() };
+    let req = pb::CreateAlignmentRequest {
+        parent: site.into(),
+        alignment: Some(a),
+        alignment_id: id.into(),
+        request_id: String::new(),
+    };
     Ok(ms.create_alignment(authed(tok, req)?).await?.into_inner().name)
 }
 
@@ -118,13 +137,22 @@ pub async fn run(ch: Channel, tok: &str, site: &str, map: &str, inspection: &str
     let (mut mr2, _) = join(&ch, tok, "mr-2", hello(K::MrHeadset, "mr-2", "m_q2", &a2)).await?;
     let (mut vr, _) = join(&ch, tok, "vr-1", hello(K::VrHeadset, "vr-1", "m_r", "")).await?;
     let (mut robot, snap) = join(&ch, tok, "robot-1", hello(K::Robot, "robot-1", "m_robot", &ar)).await?;
-    println!("  [session] joined: mr-1 (m_q1), mr-2 (m_q2), vr-1 (m_r), robot-1 (m_robot); robot snapshot lists {} participants", snap.participants.len());
+    println!(
+        "  [session] joined: mr-1 (m_q1), mr-2 (m_q2), vr-1 (m_r), robot-1 (m_robot); robot snapshot lists {} participants",
+        snap.participants.len()
+    );
 
     // Head poses: mr-1's head reaches mr-2 (in m_q2) and vr-1 (in m_r).
     let head = iso([0.3, 1.6, -0.2], Vector3::y(), 0.4);
-    mr1.send(In::Pose(pb::PoseSample { head: Some(convert::rigid_to_pb("head", "m_q1", &head)), ..Default::default() })).await?;
+    mr1.send(In::Pose(pb::PoseSample {
+        head: Some(convert::rigid_to_pb("head", "m_q1", &head)),
+        ..Default::default()
+    }))
+    .await?;
     let head_of = |m: Out| match m {
-        Out::Poses(b) => b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head),
+        Out::Poses(b) => {
+            b.poses.into_iter().find(|p| p.participant_id == "mr-1").and_then(|p| p.pose).and_then(|s| s.head)
+        }
         _ => None,
     };
     let at_mr2 = iso_of(Some(&mr2.until("mr-1's head", head_of).await?))?;
@@ -142,10 +170,23 @@ pub async fn run(ch: Channel, tok: &str, site: &str, map: &str, inspection: &str
         inlier_count: 240,
         ..Default::default()
     };
-    let req = pb::CreatePanoramaRequest { parent: map.into(), panorama: Some(pano), panorama_id: "demo-pano".into(), request_id: String::new() };
+    let req = pb::CreatePanoramaRequest {
+        parent: map.into(),
+        panorama: Some(pano),
+        panorama_id: "demo-pano".into(),
+        request_id: String::new(),
+    };
     let pano = ms.create_panorama(authed(tok, req)?).await?.into_inner();
-    let notify = pb::NotifySiteChangeRequest { site: site.into(), panoramas: vec![pano.name.clone()], superseded_alignments: vec![] };
-    let reached = SessionServiceClient::new(ch.clone()).notify_site_change(authed(tok, notify)?).await?.into_inner().sessions_notified;
+    let notify = pb::NotifySiteChangeRequest {
+        site: site.into(),
+        panoramas: vec![pano.name.clone()],
+        superseded_alignments: vec![],
+    };
+    let reached = SessionServiceClient::new(ch.clone())
+        .notify_site_change(authed(tok, notify)?)
+        .await?
+        .into_inner()
+        .sessions_notified;
     let added = |m: Out| if let Out::PanoramaAdded(p) = m { Some(p) } else { None };
     let at_vr = vr.until("the panorama", added).await?;
     mr1.until("the panorama", added).await?;
@@ -163,10 +204,14 @@ pub async fn run(ch: Channel, tok: &str, site: &str, map: &str, inspection: &str
     };
     let op = pb::AnnotationOperation {
         operation_id: "demo-vr-1".into(),
-        operation: Some(pb::annotation_operation::Operation::Create(pb::AnnotationCreate { annotation_id: String::new(), annotation: Some(ann) })),
+        operation: Some(pb::annotation_operation::Operation::Create(pb::AnnotationCreate {
+            annotation_id: String::new(),
+            annotation: Some(ann),
+        })),
     };
     vr.send(In::Annotation(op)).await?;
-    let ack = vr.until("the annotation ack", |m| if let Out::AnnotationAck(a) = m { a.annotation } else { None }).await?;
+    let ack =
+        vr.until("the annotation ack", |m| if let Out::AnnotationAck(a) = m { a.annotation } else { None }).await?;
     let created = |m: Out| match m {
         Out::Annotation(pb::AnnotationEvent { event: Some(pb::annotation_event::Event::Created(a)) }) => Some(a),
         _ => None,
@@ -192,12 +237,23 @@ pub async fn run(ch: Channel, tok: &str, site: &str, map: &str, inspection: &str
     let at_robot = iso_of(got.pose.as_ref())?;
     let target_err = ((t_robot * at_robot).translation.vector - (t1 * target_q1).translation.vector).norm();
     robot
-        .send(In::RobotStatus(pb::RobotStatus { target_id: got.target_id.clone(), state: pb::RobotTargetState::Reached as i32, message: "arrived".into() }))
+        .send(In::RobotStatus(pb::RobotStatus {
+            target_id: got.target_id.clone(),
+            state: pb::RobotTargetState::Reached as i32,
+            message: "arrived".into(),
+        }))
         .await?;
     let status = mr1.until("the robot status", |m| if let Out::RobotStatus(s) = m { Some(s) } else { None }).await?;
-    println!("  [session] robot-1 received the target in m_robot (error {target_err:.2e} m) and reported state {}", status.state);
+    println!(
+        "  [session] robot-1 received the target in m_robot (error {target_err:.2e} m) and reported state {}",
+        status.state
+    );
 
-    let ok = pose_err < 1e-9 && ann_err < 1e-9 && target_err < 1e-9 && reached >= 1 && status.state == pb::RobotTargetState::Reached as i32;
+    let ok = pose_err < 1e-9
+        && ann_err < 1e-9
+        && target_err < 1e-9
+        && reached >= 1
+        && status.state == pb::RobotTargetState::Reached as i32;
     Ok(json!({
         "step": "session",
         "ok": ok,
