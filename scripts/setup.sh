@@ -59,6 +59,14 @@ install_buf() {
     export SIM_BUF="$dir/node_modules/.bin/buf"
 }
 
+install_rust_tools() {
+    # fmt and clippy run in scripts/test; rustup installs them when missing.
+    if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 2>&1; then
+        log "installing rustfmt and clippy (rustup)"
+        rustup component add rustfmt clippy
+    fi
+}
+
 pg_ready() { pg_isready -q -h 127.0.0.1 -p 5432 2>/dev/null; }
 
 start_postgres() {
@@ -99,6 +107,7 @@ start_nats() {
 
 sim_setup() {
     install_packages
+    install_rust_tools
     install_onnxruntime
     install_buf
     mkdir -p "$SIM_ROOT/target"

@@ -22,6 +22,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // service encode a pose once for every receiver in the same frame.
         .extern_path(".sim.v1.PoseBatch", "crate::pose_batch::PoseBatch")
         .file_descriptor_set_path(out.join("sim_v1_descriptor.bin"))
+        .compile_protos(&protos, &[root.clone()])?;
+    // The same files once more, generated as prost would without the
+    // hand-written PoseBatch: only the wire-compatibility test of
+    // `src/pose_batch.rs` includes it.
+    let check = out.join("wire_check");
+    std::fs::create_dir_all(&check)?;
+    tonic_prost_build::configure()
+        .build_client(false)
+        .build_server(false)
+        .out_dir(&check)
         .compile_protos(&protos, &[root])?;
     Ok(())
 }

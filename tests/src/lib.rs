@@ -15,7 +15,7 @@ use tonic::transport::Channel;
 
 /// Admin URL used to create per-run databases.
 pub fn admin_url() -> String {
-    std::env::var("SIM_TEST_ADMIN_URL").unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into())
+    std::env::var(sim_kit::env::TEST_ADMIN_URL).unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into())
 }
 
 /// Creates an empty database `sim_e2e_<random>` and returns its URL.

@@ -29,8 +29,8 @@ fn compose_file_is_valid() {
     let Some(dc) = tool("docker-compose", None) else { return };
     let out = Command::new(dc)
         .current_dir(root())
-        .env("SIM_INTERNAL_SECRET", "x")
-        .env("SIM_BOOTSTRAP_TOKEN", "y")
+        .env(sim_kit::env::INTERNAL_SECRET, "x")
+        .env(sim_kit::env::BOOTSTRAP_TOKEN, "y")
         .args(["-f", "docker-compose.yml", "config", "-q"])
         .output()
         .expect("run docker-compose");
@@ -47,7 +47,7 @@ fn compose_file_is_valid() {
 
 #[test]
 fn protos_pass_buf_lint() {
-    let Some(buf) = tool("buf", std::env::var("SIM_BUF").ok()) else { return };
+    let Some(buf) = tool("buf", std::env::var(sim_kit::env::BUF).ok()) else { return };
     let out = Command::new(buf).current_dir(root().join("proto")).arg("lint").output().expect("run buf");
     assert!(
         out.status.success(),

@@ -34,7 +34,7 @@ impl DataError {
 
 /// `SIM_DATA_DIR`, else `../shared/data` relative to the workspace root.
 pub fn root() -> PathBuf {
-    match std::env::var_os("SIM_DATA_DIR") {
+    match std::env::var_os(sim_env::DATA_DIR) {
         Some(d) if !d.is_empty() => PathBuf::from(d),
         _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
     }

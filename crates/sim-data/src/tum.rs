@@ -9,37 +9,13 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
+use sim_geometry::camera::Distortion;
+
 use crate::DataError;
 
-/// Pinhole intrinsics with OpenCV radial-tangential distortion, and the
-/// image size (read from the first frame's PNG header).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Camera {
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    /// `k1 k2 p1 p2 k3` (zeros when `camera.txt` has no `dist`).
-    pub dist: [f64; 5],
-    pub width: u32,
-    pub height: u32,
-}
-
-impl Camera {
-    /// As the API's intrinsics message.
-    pub fn to_pb(&self) -> sim_proto::v1::PinholeIntrinsics {
-        let [k1, k2, p1, p2, k3] = self.dist;
-        sim_proto::v1::PinholeIntrinsics {
-            fx: self.fx,
-            fy: self.fy,
-            cx: self.cx,
-            cy: self.cy,
-            width: self.width,
-            height: self.height,
-            distortion: Some(sim_proto::v1::Distortion { k1, k2, p1, p2, k3 }),
-        }
-    }
-}
+/// The sequence's camera: pinhole intrinsics with OpenCV radial-tangential
+/// distortion and the image size (read from the first frame's PNG header).
+pub use sim_geometry::camera::PinholeCamera as Camera;
 
 /// One frame: its ground-truth pose `T_c^w` and its images.
 #[derive(Debug, Clone, PartialEq)]
@@ -107,7 +83,9 @@ pub fn load(dir: &Path) -> Result<Sequence, DataError> {
     frames.sort_by(|a, b| a.name.cmp(&b.name));
     let first = frames.first().ok_or_else(|| DataError::format(&gt_path, "no frames"))?;
     let (width, height) = png_size(&first.rgb)?;
-    let camera = Camera { fx: get("fx")?, fy: get("fy")?, cx: get("cx")?, cy: get("cy")?, dist, width, height };
+    let [k1, k2, p1, p2, k3] = dist;
+    let mut camera = Camera::new(get("fx")?, get("fy")?, get("cx")?, get("cy")?, width, height);
+    camera.distortion = Distortion { k1, k2, p1, p2, k3 };
     Ok(Sequence { dir: dir.to_path_buf(), camera, frames })
 }
 
@@ -150,7 +128,7 @@ mod tests {
         }
         let s = load(&dir).expect("loads");
         assert_eq!((s.camera.width, s.camera.height), (640, 480));
-        assert_relative_eq!(s.camera.dist[4], 0.92);
+        assert_relative_eq!(s.camera.distortion.k3, 0.92);
         assert_eq!(s.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>(), ["1.0", "2.0"]);
         assert_relative_eq!(s.frames[0].pose.rotation.angle(), std::f64::consts::FRAC_PI_2, epsilon = 1e-12);
         assert_relative_eq!(s.frames[1].pose.translation.vector.z, 3.0);

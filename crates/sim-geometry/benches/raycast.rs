@@ -143,7 +143,7 @@ fn run<M: Measurement>(mut c: Criterion<M>) {
 }
 
 fn main() {
-    if std::env::var_os("SIM_BENCH_WALL").is_some() || cpu_time::thread_cpu_ns().is_none() {
+    if std::env::var_os(sim_env::BENCH_WALL).is_some() || cpu_time::thread_cpu_ns().is_none() {
         println!("measurement: wall clock");
         run(Criterion::default().configure_from_args());
     } else {

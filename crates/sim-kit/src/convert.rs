@@ -3,10 +3,11 @@
 //! quaternions and nonsense intrinsics are rejected in one place.
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use sim_geometry::camera::{Distortion, PinholeCamera};
 use sim_proto::v1 as pb;
 
 /// Tolerance on |q| - 1 for an incoming rotation.
-pub const UNIT_QUATERNION_TOLERANCE: f64 = 1e-6;
+pub use sim_geometry::frames::UNIT_QUATERNION_TOLERANCE;
 
 /// Why an incoming spatial value is invalid.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -42,17 +43,12 @@ pub fn point3_to_pb(p: &Point3<f64>) -> pb::Vector3 {
     pb::Vector3 { x: p.x, y: p.y, z: p.z }
 }
 
-/// A validated rigid transform with its frame names.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Rigid {
-    pub from_frame: String,
-    pub to_frame: String,
-    /// Maps points in `from_frame` into `to_frame`.
-    pub iso: Isometry3<f64>,
-}
+/// A validated rigid transform with its frame names: the one untyped
+/// transform type of the workspace (typed frames: `sim_geometry::Transform`).
+pub use sim_geometry::NamedTransform;
 
 /// Validates a `RigidTransform`: present, finite, unit quaternion, frames named.
-pub fn rigid(field: &str, t: Option<&pb::RigidTransform>) -> Result<Rigid, ConvertError> {
+pub fn rigid(field: &str, t: Option<&pb::RigidTransform>) -> Result<NamedTransform, ConvertError> {
     let t = t.ok_or_else(|| ConvertError::Missing { field: field.into() })?;
     if t.from_frame.is_empty() || t.to_frame.is_empty() {
         return Err(ConvertError::Invalid {
@@ -68,7 +64,7 @@ pub fn rigid(field: &str, t: Option<&pb::RigidTransform>) -> Result<Rigid, Conve
         return Err(ConvertError::NotUnit { field: format!("{field}.rotation"), norm });
     }
     let tr = vector3(&format!("{field}.translation"), t.translation.as_ref())?;
-    Ok(Rigid {
+    Ok(NamedTransform {
         from_frame: t.from_frame.clone(),
         to_frame: t.to_frame.clone(),
         iso: Isometry3::from_parts(Translation3::from(tr), UnitQuaternion::from_quaternion(quat)),
@@ -84,6 +80,43 @@ pub fn rigid_to_pb(from_frame: &str, to_frame: &str, iso: &Isometry3<f64>) -> pb
         to_frame: to_frame.into(),
         rotation: Some(pb::Quaternion { w: q.w, x: q.i, y: q.j, z: q.k }),
         translation: Some(pb::Vector3 { x: t.x, y: t.y, z: t.z }),
+    }
+}
+
+/// The message form of a named transform.
+pub fn named_to_pb(t: &NamedTransform) -> pb::RigidTransform {
+    rigid_to_pb(&t.from_frame, &t.to_frame, &t.iso)
+}
+
+/// Validated intrinsics (see [`pinhole`]) as the camera model: the one
+/// conversion from the wire's intrinsics to `sim_geometry`.
+pub fn camera(field: &str, k: Option<&pb::PinholeIntrinsics>) -> Result<PinholeCamera, ConvertError> {
+    pinhole(field, k).map(|k| camera_of(&k))
+}
+
+/// Already-validated intrinsics as the camera model.
+pub fn camera_of(k: &pb::PinholeIntrinsics) -> PinholeCamera {
+    let distortion = k.distortion.as_ref().map_or(Distortion::NONE, |d| Distortion {
+        k1: d.k1,
+        k2: d.k2,
+        p1: d.p1,
+        p2: d.p2,
+        k3: d.k3,
+    });
+    PinholeCamera { fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy, width: k.width, height: k.height, distortion }
+}
+
+/// The message form of a camera model.
+pub fn camera_to_pb(c: &PinholeCamera) -> pb::PinholeIntrinsics {
+    let d = c.distortion;
+    pb::PinholeIntrinsics {
+        fx: c.fx,
+        fy: c.fy,
+        cx: c.cx,
+        cy: c.cy,
+        width: c.width,
+        height: c.height,
+        distortion: Some(pb::Distortion { k1: d.k1, k2: d.k2, p1: d.p1, p2: d.p2, k3: d.k3 }),
     }
 }
 

@@ -7,10 +7,11 @@
 //! - [`principal`]: the caller identity the gateway signs and backends verify.
 //! - [`names`]: AIP-122 resource-name parsing.
 //! - [`convert`]: validated conversion between API messages and nalgebra types.
+//! - [`service_error`]: the one error contract and its mapping to `Status`.
 
 pub mod config;
 pub mod convert;
-pub mod env;
+pub use sim_env as env;
 pub mod limits;
 pub mod names;
 pub mod principal;

@@ -12,7 +12,6 @@ use base64::Engine as _;
 use hmac::{Hmac, Mac};
 use serde::{Deserialize, Serialize};
 use sha2::Sha256;
-use tonic::Status;
 use tonic::metadata::MetadataMap;
 
 /// Metadata key of the encoded principal.
@@ -89,6 +88,23 @@ impl Role {
     }
 }
 
+/// The caller may not touch what it asked for: `PERMISSION_DENIED`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AccessDenied {
+    #[error("principal {subject} may not access site {site:?}")]
+    Site { subject: String, site: String },
+    #[error("principal {subject} is limited to sites {sites:?}")]
+    AllSites { subject: String, sites: Vec<String> },
+}
+
+impl crate::service_error::ServiceError for AccessDenied {
+    fn code(&self) -> tonic::Code {
+        tonic::Code::PermissionDenied
+    }
+}
+
+crate::impl_status_from!(AccessDenied);
+
 /// A verified caller identity.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Principal {
@@ -108,21 +124,21 @@ impl Principal {
         self.role == Role::Admin || self.sites.iter().any(|s| s == "*" || s == site)
     }
 
-    /// `PERMISSION_DENIED` unless the caller may touch `site`.
-    pub fn require_site(&self, site: &str) -> Result<(), Status> {
+    /// [`AccessDenied`] (`PERMISSION_DENIED`) unless the caller may touch `site`.
+    pub fn require_site(&self, site: &str) -> Result<(), AccessDenied> {
         if self.can_access_site(site) {
             Ok(())
         } else {
-            Err(Status::permission_denied(format!("principal {} may not access site {site:?}", self.subject)))
+            Err(AccessDenied::Site { subject: self.subject.clone(), site: site.to_string() })
         }
     }
 
-    /// `PERMISSION_DENIED` unless the caller may touch every site (admin or `*`).
-    pub fn require_all_sites(&self) -> Result<(), Status> {
+    /// [`AccessDenied`] unless the caller may touch every site (admin or `*`).
+    pub fn require_all_sites(&self) -> Result<(), AccessDenied> {
         if self.role == Role::Admin || self.sites.iter().any(|s| s == "*") {
             Ok(())
         } else {
-            Err(Status::permission_denied(format!("principal {} is limited to sites {:?}", self.subject, self.sites)))
+            Err(AccessDenied::AllSites { subject: self.subject.clone(), sites: self.sites.clone() })
         }
     }
 
@@ -140,31 +156,44 @@ impl Principal {
     }
 
     /// Reads and verifies the principal from request metadata (backend side).
-    /// `UNAUTHENTICATED` when missing, unsigned, forged or expired.
-    pub fn from_metadata(metadata: &MetadataMap, secret: &[u8]) -> Result<Principal, Status> {
+    /// [`Unauthenticated`] when missing, unsigned, forged or expired.
+    pub fn from_metadata(metadata: &MetadataMap, secret: &[u8]) -> Result<Principal, Unauthenticated> {
         let value = metadata
             .get(PRINCIPAL_HEADER)
             .and_then(|v| v.to_str().ok())
-            .ok_or_else(|| Status::unauthenticated("missing caller identity: call through the gateway"))?;
+            .ok_or(Unauthenticated("missing caller identity: call through the gateway"))?;
         let sig = metadata
             .get(SIGNATURE_HEADER)
             .and_then(|v| v.to_str().ok())
-            .ok_or_else(|| Status::unauthenticated("unsigned caller identity"))?;
+            .ok_or(Unauthenticated("unsigned caller identity"))?;
         if !verify(secret, value.as_bytes(), sig) {
-            return Err(Status::unauthenticated("caller identity signature does not verify"));
+            return Err(Unauthenticated("caller identity signature does not verify"));
         }
         let json = base64::engine::general_purpose::STANDARD
             .decode(value)
-            .map_err(|_| Status::unauthenticated("caller identity is not base64"))?;
+            .map_err(|_| Unauthenticated("caller identity is not base64"))?;
         let p: Principal =
-            serde_json::from_slice(&json).map_err(|_| Status::unauthenticated("caller identity is malformed"))?;
+            serde_json::from_slice(&json).map_err(|_| Unauthenticated("caller identity is malformed"))?;
         let age = chrono::Utc::now().timestamp() - p.issued_at;
         if !(-MAX_AGE_SECS..=MAX_AGE_SECS).contains(&age) {
-            return Err(Status::unauthenticated("caller identity expired"));
+            return Err(Unauthenticated("caller identity expired"));
         }
         Ok(p)
     }
 }
+
+/// The caller's identity is missing or does not verify: `UNAUTHENTICATED`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Unauthenticated(pub &'static str);
+
+impl crate::service_error::ServiceError for Unauthenticated {
+    fn code(&self) -> tonic::Code {
+        tonic::Code::Unauthenticated
+    }
+}
+
+crate::impl_status_from!(Unauthenticated);
 
 /// Verifies signed principals on a backend.
 #[derive(Clone)]
@@ -184,7 +213,7 @@ impl Verifier {
     }
 
     /// The verified principal of `req`.
-    pub fn principal<T>(&self, req: &tonic::Request<T>) -> Result<Principal, Status> {
+    pub fn principal<T>(&self, req: &tonic::Request<T>) -> Result<Principal, Unauthenticated> {
         Principal::from_metadata(req.metadata(), &self.secret)
     }
 

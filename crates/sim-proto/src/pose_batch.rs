@@ -153,22 +153,45 @@ mod tests {
         assert_eq!(EncodedPose::new(&pose("a", 1.0)).decode().ok(), Some(pose("a", 1.0)));
     }
 
-    /// What prost-build generates for `message PoseBatch { repeated ParticipantPose poses = 1; }`.
-    #[derive(Clone, PartialEq, prost::Message)]
-    struct Generated {
-        #[prost(message, repeated, tag = "1")]
-        poses: Vec<ParticipantPose>,
+    /// The whole `sim.v1` package as prost-build generates it without the
+    /// `extern_path` (build.rs writes it to `OUT_DIR/wire_check`).
+    #[allow(clippy::all, clippy::pedantic, missing_debug_implementations, dead_code)]
+    mod generated {
+        include!(concat!(env!("OUT_DIR"), "/wire_check/sim.v1.rs"));
+    }
+
+    /// A pose of the generated package, and the same pose as ours (by its bytes).
+    fn generated_pose(id: &str, x: f64) -> (generated::ParticipantPose, ParticipantPose) {
+        let ours = pose(id, x);
+        let theirs = generated::ParticipantPose::decode(ours.encode_to_vec().as_slice()).expect("same message");
+        assert_eq!(theirs.participant_id, id);
+        (theirs, ours)
     }
 
     #[test]
     fn byte_for_byte_the_generated_message() {
-        let poses = vec![pose("a", 1.0), pose("b", -2.5), pose("c", 3.25)];
-        let generated = Generated { poses: poses.clone() }.encode_to_vec();
-        let split =
-            PoseBatch { poses: poses[2..].to_vec(), encoded: poses[..2].iter().map(EncodedPose::new).collect() };
-        assert_eq!(split.encode_to_vec(), generated);
-        assert_eq!(PoseBatch::decode(generated.as_slice()).expect("decodes").poses, poses);
-        assert_eq!(Generated::decode(split.encode_to_vec().as_slice()).expect("decodes").poses, poses);
+        let (theirs, ours): (Vec<_>, Vec<_>) =
+            [("a", 1.0), ("b", -2.5), ("c", 3.25)].iter().map(|(id, x)| generated_pose(id, *x)).unzip();
+        let generated = generated::PoseBatch { poses: theirs.clone() }.encode_to_vec();
+        // Every split between pre-encoded and decoded poses is the generated encoding.
+        for k in 0..=ours.len() {
+            let split =
+                PoseBatch { poses: ours[k..].to_vec(), encoded: ours[..k].iter().map(EncodedPose::new).collect() };
+            assert_eq!(split.encoded_len(), generated.len(), "split at {k}");
+            assert_eq!(split.encode_to_vec(), generated, "split at {k}");
+        }
+        assert_eq!(PoseBatch::decode(generated.as_slice()).expect("decodes").poses, ours);
+        let split = PoseBatch { poses: vec![], encoded: ours.iter().map(EncodedPose::new).collect() };
+        assert_eq!(generated::PoseBatch::decode(split.encode_to_vec().as_slice()).expect("decodes").poses, theirs);
+        // And inside the generated JoinResponse.
+        let join = generated::JoinResponse {
+            seq: 9,
+            message: Some(generated::join_response::Message::Poses(generated::PoseBatch { poses: theirs })),
+        };
+        let back = pb::JoinResponse::decode(join.encode_to_vec().as_slice()).expect("decodes");
+        let ours_join = pb::JoinResponse { seq: 9, message: Some(pb::join_response::Message::Poses(split)) };
+        assert_eq!(ours_join.encode_to_vec(), join.encode_to_vec());
+        assert!(matches!(back.message, Some(pb::join_response::Message::Poses(b)) if b.poses == ours));
     }
 
     #[test]

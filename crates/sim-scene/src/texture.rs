@@ -225,13 +225,11 @@ impl Texture {
     }
 }
 
-/// The real-data directory: `$SIM_DATA_DIR` if set, else `../shared/data` relative to
-/// the workspace root. `None` when the directory does not exist.
+/// The real-data directory ([`sim_data::root`]: `$SIM_DATA_DIR` if set, else
+/// `../shared/data` relative to the workspace root). `None` when the directory
+/// does not exist.
 pub fn data_dir() -> Option<PathBuf> {
-    let dir = match std::env::var_os("SIM_DATA_DIR") {
-        Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    };
+    let dir = sim_data::root();
     if !dir.is_dir() {
         return None;
     }

@@ -2,12 +2,14 @@
 
 use std::sync::Arc;
 
+use sim_kit::names::{SiteName, TokenName};
 use sim_kit::principal::{Principal, Role};
 use sim_proto::v1 as pb;
 use sim_proto::v1::admin_service_server::AdminService;
 use tonic::{Request, Response, Status};
 
 use crate::auth::Authenticator;
+use crate::error::Error;
 
 /// The admin service.
 #[derive(Debug)]
@@ -20,29 +22,29 @@ impl Admin {
         Self { auth }
     }
 
-    async fn caller<T>(&self, req: &Request<T>) -> Result<Principal, Status> {
+    async fn caller<T>(&self, req: &Request<T>) -> Result<Principal, Error> {
         let bearer = req.metadata().get("authorization").and_then(|v| v.to_str().ok());
         self.auth.authenticate(bearer).await
     }
 
-    async fn admin<T>(&self, req: &Request<T>) -> Result<Principal, Status> {
+    async fn admin<T>(&self, req: &Request<T>) -> Result<Principal, Error> {
         let p = self.caller(req).await?;
         if p.role != Role::Admin {
-            return Err(Status::permission_denied(format!("role {} may not manage tokens", p.role.as_str())));
+            return Err(Error::NotAdmin { role: p.role.as_str() });
         }
         Ok(p)
     }
 }
 
-fn role_from_pb(v: i32) -> Result<Role, Status> {
+fn role_from_pb(v: i32) -> Result<Role, Error> {
     match pb::Role::try_from(v) {
         Ok(pb::Role::Inspector) => Ok(Role::Inspector),
         Ok(pb::Role::RemoteExpert) => Ok(Role::RemoteExpert),
         Ok(pb::Role::Robot) => Ok(Role::Robot),
         Ok(pb::Role::AssetManager) => Ok(Role::AssetManager),
         Ok(pb::Role::Admin) => Ok(Role::Admin),
-        Ok(pb::Role::Unspecified) => Err(Status::invalid_argument("token.role: required")),
-        Err(_) => Err(Status::invalid_argument(format!("token.role: unknown value {v}"))),
+        Ok(pb::Role::Unspecified) => Err(Error::invalid("token.role: required")),
+        Err(_) => Err(Error::invalid(format!("token.role: unknown value {v}"))),
     }
 }
 
@@ -58,7 +60,7 @@ fn role_to_pb(r: Role) -> pb::Role {
 
 fn token_to_pb(t: &sim_store::tokens::TokenRow) -> pb::Token {
     pb::Token {
-        name: format!("tokens/{}", t.id),
+        name: TokenName::new(t.id.clone()).map_or_else(|_| format!("tokens/{}", t.id), |n| n.to_string()),
         display_name: t.display_name.clone(),
         role: role_to_pb(t.role) as i32,
         sites: t.sites.clone(),
@@ -69,16 +71,28 @@ fn token_to_pb(t: &sim_store::tokens::TokenRow) -> pb::Token {
     }
 }
 
-/// The one mapping of token-store errors to status in the gateway.
-fn store_status(err: sim_store::Error) -> Status {
-    match err {
-        sim_store::Error::NotFound { .. } => Status::not_found(err.to_string()),
-        sim_store::Error::InvalidArgument(_) => Status::invalid_argument(err.to_string()),
-        other => {
-            tracing::error!(error = %other, "token store error");
-            Status::unavailable(format!("token store: {other}"))
+/// A validated CreateToken request.
+struct NewToken {
+    display_name: String,
+    role: Role,
+    sites: Vec<String>,
+}
+
+fn validate_create(req: pb::CreateTokenRequest) -> Result<NewToken, Error> {
+    let token = req.token.ok_or_else(|| Error::invalid("token: required"))?;
+    let role = role_from_pb(token.role)?;
+    if token.sites.is_empty() {
+        return Err(Error::invalid("token.sites: list at least one site id, or \"*\""));
+    }
+    for s in &token.sites {
+        if s != "*" {
+            SiteName::new(s.as_str()).map_err(|e| Error::invalid(format!("token.sites: {e}")))?;
         }
     }
+    if token.display_name.chars().count() > 256 {
+        return Err(Error::invalid("token.display_name: at most 256 characters"));
+    }
+    Ok(NewToken { display_name: token.display_name, role, sites: token.sites })
 }
 
 #[tonic::async_trait]
@@ -88,22 +102,10 @@ impl AdminService for Admin {
         request: Request<pb::CreateTokenRequest>,
     ) -> Result<Response<pb::CreateTokenResponse>, Status> {
         self.admin(&request).await?;
-        let token = request.into_inner().token.ok_or_else(|| Status::invalid_argument("token: required"))?;
-        let role = role_from_pb(token.role)?;
-        if token.sites.is_empty() {
-            return Err(Status::invalid_argument("token.sites: list at least one site id, or \"*\""));
-        }
-        for s in &token.sites {
-            if s != "*" && !sim_kit::names::valid_id(s) {
-                return Err(Status::invalid_argument(format!("token.sites: invalid site id {s:?}")));
-            }
-        }
-        if token.display_name.len() > 256 {
-            return Err(Status::invalid_argument("token.display_name: at most 256 characters"));
-        }
+        let t = validate_create(request.into_inner())?;
         let (row, secret) =
-            self.auth.store().create_token(&token.display_name, role, &token.sites).await.map_err(store_status)?;
-        tracing::info!(token = %row.id, role = role.as_str(), "token created");
+            self.auth.store().create_token(&t.display_name, t.role, &t.sites).await.map_err(Error::token_store)?;
+        tracing::info!(token = %row.id, role = t.role.as_str(), "token created");
         Ok(Response::new(pb::CreateTokenResponse { token: Some(token_to_pb(&row)), secret }))
     }
 
@@ -114,10 +116,10 @@ impl AdminService for Admin {
         self.admin(&request).await?;
         let req = request.into_inner();
         if req.page_size < 0 {
-            return Err(Status::invalid_argument("page_size: must not be negative"));
+            return Err(Error::invalid("page_size: must not be negative").into());
         }
         let page = sim_store::PageRequest::new(req.page_size, req.page_token);
-        let page = self.auth.store().list_tokens(&page).await.map_err(store_status)?;
+        let page = self.auth.store().list_tokens(&page).await.map_err(Error::token_store)?;
         Ok(Response::new(pb::ListTokensResponse {
             tokens: page.items.iter().map(token_to_pb).collect(),
             next_page_token: page.next_page_token,
@@ -129,13 +131,10 @@ impl AdminService for Admin {
         request: Request<pb::DeleteTokenRequest>,
     ) -> Result<Response<pb::DeleteTokenResponse>, Status> {
         self.admin(&request).await?;
-        let name = request.into_inner().name;
-        let id = sim_kit::names::parse("name", &name, &["tokens"], false)
-            .map_err(|e| Status::invalid_argument(e.to_string()))?[0]
-            .to_string();
-        let result = self.auth.store().delete_token(&id).await;
+        let name = TokenName::parse("name", &request.into_inner().name).map_err(|e| Error::Invalid(e.into()))?;
+        let result = self.auth.store().delete_token(name.token()).await;
         self.auth.invalidate();
-        result.map_err(store_status)?;
+        result.map_err(Error::token_store)?;
         Ok(Response::new(pb::DeleteTokenResponse {}))
     }
 

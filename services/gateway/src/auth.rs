@@ -8,7 +8,8 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use sim_kit::principal::{Principal, Role, hash_token};
-use tonic::Status;
+
+use crate::error::Error;
 
 /// How long a verified token is trusted without asking the database again.
 pub const CACHE_TTL: Duration = Duration::from_secs(10);
@@ -51,16 +52,15 @@ impl Authenticator {
     }
 
     /// The principal of an `authorization` header value (`Bearer <token>`).
-    pub async fn authenticate(&self, authorization: Option<&str>) -> Result<Principal, Status> {
-        let value = authorization.ok_or_else(|| {
-            Status::unauthenticated("missing authorization header: send `authorization: Bearer <token>`")
-        })?;
+    pub async fn authenticate(&self, authorization: Option<&str>) -> Result<Principal, Error> {
+        let value = authorization
+            .ok_or(Error::Unauthenticated("missing authorization header: send `authorization: Bearer <token>`"))?;
         let token = value
             .strip_prefix("Bearer ")
             .or_else(|| value.strip_prefix("bearer "))
             .map(str::trim)
             .filter(|t| !t.is_empty())
-            .ok_or_else(|| Status::unauthenticated("authorization header must be `Bearer <token>`"))?;
+            .ok_or(Error::Unauthenticated("authorization header must be `Bearer <token>`"))?;
         let hash = hash_token(token);
         if self.bootstrap_hash.as_deref() == Some(hash.as_str()) {
             return Ok(Principal {
@@ -77,12 +77,9 @@ impl Authenticator {
                 }
             }
         }
-        let token = self.store.find_token_by_hash(&hash).await.map_err(|err| {
-            tracing::error!(error = %err, "token lookup failed");
-            Status::unavailable("token store unavailable")
-        })?;
+        let token = self.store.find_token_by_hash(&hash).await.map_err(Error::TokenStore)?;
         let Some(token) = token else {
-            return Err(Status::unauthenticated("unknown or revoked token"));
+            return Err(Error::Unauthenticated("unknown or revoked token"));
         };
         let p = Principal {
             subject: format!("tokens/{}", token.id),

@@ -11,10 +11,11 @@
 //! **Architecture Invariant:** the gateway never decodes API messages of the
 //! backends; adding an RPC to a backend needs no change here.
 
-pub mod admin;
-pub mod auth;
+mod admin;
+mod auth;
 pub mod backends;
-pub mod proxy;
+mod error;
+mod proxy;
 
 use std::sync::Arc;
 
@@ -66,14 +67,7 @@ pub struct Config {
     pub backend_connections: u16,
 }
 
-/// Gateway start-up errors.
-#[derive(Debug, thiserror::Error)]
-pub enum Error {
-    #[error("invalid backend url {url:?}: {source}")]
-    BackendUrl { url: String, source: tonic::transport::Error },
-    #[error("token store: {0}")]
-    Store(#[from] sim_store::Error),
-}
+pub use error::Error;
 
 /// Builds the gateway server. `secret` signs principals for the backends.
 pub async fn build(config: &Config, store: sim_store::Store, secret: Vec<u8>) -> Result<SimServer, Error> {

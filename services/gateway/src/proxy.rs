@@ -23,6 +23,7 @@ use tower::{Service, ServiceExt};
 
 use crate::auth::Authenticator;
 use crate::backends::Upstream;
+use crate::error::Error;
 
 /// A backend service family routed by the gateway.
 pub trait Backend: Send + Sync + 'static {
@@ -92,17 +93,12 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
             let bearer = req.headers().get(http::header::AUTHORIZATION).and_then(|v| v.to_str().ok());
             let principal = match auth.authenticate(bearer).await {
                 Ok(p) => p,
-                Err(status) => return Ok(status.into_http()),
+                Err(e) => return Ok(Status::from(e).into_http()),
             };
             if !principal.role.may_call(B::NAME, &method) {
                 tracing::info!(subject = %principal.subject, role = principal.role.as_str(), service = B::NAME, method = %method, "call denied by role");
-                return Ok(Status::permission_denied(format!(
-                    "role {} may not call {}/{}",
-                    principal.role.as_str(),
-                    B::NAME,
-                    method
-                ))
-                .into_http());
+                let denied = Error::RoleDenied { role: principal.role.as_str(), service: B::NAME, method };
+                return Ok(Status::from(denied).into_http());
             }
             // Never forward client-supplied identity or credentials.
             let headers = req.headers_mut();
@@ -128,6 +124,5 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
 }
 
 fn unavailable<B: Backend>(err: &tonic::transport::Error) -> Response<Body> {
-    tracing::warn!(service = B::NAME, error = %err, "backend unavailable");
-    Status::unavailable(format!("backend for {} is unavailable: {err}", B::NAME)).into_http()
+    Status::from(Error::BackendUnavailable { service: B::NAME, error: err.to_string() }).into_http()
 }

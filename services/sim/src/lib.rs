@@ -59,7 +59,7 @@ pub struct Config {
 }
 
 /// `SIM_BACKEND_CALLS`: see [`Config::backend_calls`].
-pub const BACKEND_CALLS: &str = "SIM_BACKEND_CALLS";
+pub const BACKEND_CALLS: &str = sim_kit::env::BACKEND_CALLS;
 
 /// How the all-in-one gateway calls its backends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

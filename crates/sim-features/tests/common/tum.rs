@@ -25,7 +25,10 @@ pub fn ort_dylib() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
         return Some(PathBuf::from(p));
     }
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1"));
+    let p = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1"
+    ));
     p.is_file().then_some(p)
 }
 
@@ -81,7 +84,8 @@ impl Dataset {
         }
         let seq = sim_data::tum::load(&dir)?;
         let c = seq.camera;
-        let cam = Intrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist: c.dist };
+        let d = c.distortion;
+        let cam = Intrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist: [d.k1, d.k2, d.p1, d.p2, d.k3] };
         let rows: Vec<(String, Isometry3<f64>)> = seq.frames.into_iter().map(|f| (f.name, f.pose)).collect();
         let mut ds = Dataset { cam, names: vec![], grey: vec![], poses: vec![], width: 0, height: 0 };
         for (name, pose) in rows {

@@ -25,7 +25,7 @@ struct Args {
     #[arg(long, default_value = "http://127.0.0.1:50051")]
     gateway: String,
     /// Bearer token (the bootstrap admin token).
-    #[arg(long, env = "SIM_BOOTSTRAP_TOKEN")]
+    #[arg(long, env = sim_kit::env::BOOTSTRAP_TOKEN)]
     token: String,
     /// Where to write the JSON report.
     #[arg(long, default_value = "target/demo/report.json")]

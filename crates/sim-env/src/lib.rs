@@ -1,5 +1,8 @@
-//! Names of every environment variable SIM reads. Each is also a CLI flag;
-//! flags override variables, variables override defaults.
+//! Names of every environment variable SIM reads, and the only place a
+//! `SIM_` name is written (a tidy test checks it). Server settings are also CLI
+//! flags: flags override variables, variables override defaults. This crate
+//! has no dependencies, so library crates (sim-data) and benches use it too;
+//! servers reach it as `sim_kit::env`.
 
 /// Log format: `human` (default) or `json`.
 pub const LOG_FORMAT: &str = "SIM_LOG_FORMAT";
@@ -48,3 +51,40 @@ pub const DATA_DIR: &str = "SIM_DATA_DIR";
 pub const ORT_DYLIB_PATH: &str = "ORT_DYLIB_PATH";
 /// Largest decoded image a service accepts, in pixels.
 pub const MAX_IMAGE_PIXELS: &str = "SIM_MAX_IMAGE_PIXELS";
+
+/// Directory of the shared ONNX models (default `../shared/models`).
+pub const MODELS_DIR: &str = "SIM_MODELS_DIR";
+
+/// Segmentation: the backend used when a request names none.
+pub const SEGMENTATION_BACKEND: &str = "SIM_SEGMENTATION_BACKEND";
+/// Segmentation: manifest of a user-supplied ONNX segmentation model.
+pub const SEGMENTATION_MODEL_MANIFEST: &str = "SIM_SEGMENTATION_MODEL_MANIFEST";
+/// Segmentation: largest map mesh asset `Measure` downloads, in bytes.
+pub const SEGMENTATION_MAX_MESH_BYTES: &str = "SIM_SEGMENTATION_MAX_MESH_BYTES";
+
+/// Session: NATS JetStream URL for fan-out across replicas (unset: in-process bus).
+pub const NATS_URL: &str = "SIM_NATS_URL";
+/// Session: first subject token and stream prefix on NATS.
+pub const NATS_PREFIX: &str = "SIM_NATS_PREFIX";
+/// Session: events kept per session for resuming.
+pub const SESSION_REPLAY_LOG: &str = "SIM_SESSION_REPLAY_LOG";
+/// Session: events queued per participant before a resync snapshot.
+pub const SESSION_OUTBOX_EVENTS: &str = "SIM_SESSION_OUTBOX_EVENTS";
+/// Session: seconds an empty session's state and replay log are kept.
+pub const SESSION_IDLE_SECS: &str = "SIM_SESSION_IDLE_SECS";
+/// Session: least time between two pose batches to one participant, ms.
+pub const SESSION_POSE_INTERVAL_MS: &str = "SIM_SESSION_POSE_INTERVAL_MS";
+
+/// All-in-one `sim`: backends called `in-process` or over `grpc`.
+pub const BACKEND_CALLS: &str = "SIM_BACKEND_CALLS";
+
+/// Demo: the GrabCut image to segment (default: the first of the data set).
+pub const DEMO_GRABCUT_IMAGE: &str = "SIM_DEMO_GRABCUT_IMAGE";
+/// Benches: measure wall-clock time instead of thread CPU time.
+pub const BENCH_WALL: &str = "SIM_BENCH_WALL";
+/// Tests and benches: PostgreSQL URL with the right to create databases.
+pub const TEST_ADMIN_URL: &str = "SIM_TEST_ADMIN_URL";
+/// Tests: NATS server for the replica tests.
+pub const TEST_NATS_URL: &str = "SIM_TEST_NATS_URL";
+/// Tests: the `buf` binary for the proto lint.
+pub const BUF: &str = "SIM_BUF";
