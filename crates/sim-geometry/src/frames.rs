@@ -290,12 +290,32 @@ impl NamedTransform {
 /// * `t_mr_cr` — thesis `T_{c_r}^{m_r}`: reference camera pose in the reference map (robot SLAM).
 ///
 /// Returns `T_mq_mr` (thesis `T_{m_r}^{m_q}`), which maps reference-map points into the query map.
+/// Computed as the inverse of [`alignment_from_query_pose`], the one
+/// implementation of the equation.
 pub fn alignment_from_ssl(
     t_mq_cq: Transform<MapQuery, CamQuery>,
     t_cr_cq: Transform<CamRef, CamQuery>,
     t_mr_cr: Transform<MapRef, CamRef>,
 ) -> Transform<MapQuery, MapRef> {
-    t_mq_cq * t_cr_cq.inverse() * t_mr_cr.inverse()
+    alignment_from_query_pose(&(t_mr_cr * t_cr_cq), &t_mq_cq).inverse()
+}
+
+/// Thesis Eq. 4.3 in the direction a device map is placed in the reference
+/// map, from the query camera's pose in both maps:
+/// `T_{m_q}^{m_r} = (T_{m_r}^{m_q})^-1 = T_{c_r}^{m_r} T_{c_q}^{c_r} (T_{c_q}^{m_q})^-1
+/// = T_{c_q}^{m_r} (T_{c_q}^{m_q})^-1`.
+///
+/// * `t_mr_cq` — thesis `T_{c_q}^{m_r}`: the query camera in the reference map,
+///   `T_{c_r}^{m_r} T_{c_q}^{c_r}` for one anchor, or what a pose solver over
+///   the points of several anchors (already lifted into `m_r`) returns;
+/// * `t_mq_cq` — thesis `T_{c_q}^{m_q}`: the query camera in its own map (device tracking).
+///
+/// Returns `T_mr_mq`, which maps query-map (device) points into the reference map.
+pub fn alignment_from_query_pose(
+    t_mr_cq: &Transform<MapRef, CamQuery>,
+    t_mq_cq: &Transform<MapQuery, CamQuery>,
+) -> Transform<MapRef, MapQuery> {
+    *t_mr_cq * t_mq_cq.inverse()
 }
 
 /// Thesis Eq. 5.2 (MSL re-projection), without the intrinsics:

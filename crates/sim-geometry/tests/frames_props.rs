@@ -5,7 +5,9 @@
 use approx::assert_relative_eq;
 use nalgebra::{Isometry3, Matrix4, Point3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use sim_geometry::frames::{Transform, alignment_from_msl_p3p, alignment_from_ssl, msl_point_in_query_camera};
+use sim_geometry::frames::{
+    Transform, alignment_from_msl_p3p, alignment_from_query_pose, alignment_from_ssl, msl_point_in_query_camera,
+};
 use sim_geometry::{CamQuery, CamRef, FrameError, MapQuery, MapRef, NamedTransform};
 
 fn arb_tf<A: 'static, B: 'static>() -> impl Strategy<Value = Transform<A, B>> {
@@ -60,6 +62,24 @@ proptest! {
         let t_mq_cq = t_mq_mr * t_mr_cr * t_cr_cq;
         let est = alignment_from_ssl(t_mq_cq, t_cr_cq, t_mr_cr);
         prop_assert!(close(&est, &t_mq_mr));
+    }
+
+    #[test]
+    fn eq_4_3_from_the_query_pose_places_the_device_map_in_the_reference_map(
+        t_mq_mr in arb_tf::<MapQuery, MapRef>(), t_mr_cr in arb_tf::<MapRef, CamRef>(), t_cr_cq in arb_tf::<CamRef, CamQuery>(),
+        p in prop::array::uniform3(-10.0f64..10.0))
+    {
+        let t_mq_cq = t_mq_mr * t_mr_cr * t_cr_cq;
+        let t_mr_cq = t_mr_cr * t_cr_cq;
+        let est = alignment_from_query_pose(&t_mr_cq, &t_mq_cq);
+        // The opposite direction of alignment_from_ssl: device (m_q) points into m_r.
+        prop_assert!(close(&est, &t_mq_mr.inverse()));
+        prop_assert!(close(&est, &alignment_from_ssl(t_mq_cq, t_cr_cq, t_mr_cr).inverse()));
+        // A point tracked by the device lands where the reference map has it.
+        let x_mr = Point3::from(p);
+        prop_assert!((est.transform_point(&t_mq_mr.transform_point(&x_mr)) - x_mr).norm() < 1e-8);
+        // And the query camera itself: alignment * T_{c_q}^{m_q} = T_{c_q}^{m_r}.
+        prop_assert!(close(&(est * t_mq_cq), &t_mr_cq));
     }
 }
 

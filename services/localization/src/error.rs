@@ -1,55 +1,39 @@
-//! The localization service's errors and their one mapping to gRPC status.
+//! The localization service's errors; [`ServiceError`] decides each one's
+//! gRPC code (the library's errors keep their meaning, the service its codes).
 
-use sim_features::{DecodeError, FeatureError};
-use sim_kit::service_error::InvalidRequest;
-use tonic::Status;
+use sim_kit::env;
+use sim_kit::service_error::{InvalidRequest, ServiceError, Upstream};
+use tonic::Code;
 
 /// Everything that can go wrong in a localization call.
 #[derive(Debug, thiserror::Error)]
-pub enum Error {
+pub(crate) enum Error {
     /// The request is wrong (INVALID_ARGUMENT).
     #[error(transparent)]
     Invalid(#[from] InvalidRequest),
-    /// An image over the pixel budget (RESOURCE_EXHAUSTED).
-    #[error("{0}")]
-    TooLarge(String),
-    /// The request is valid but cannot be served in the current state
-    /// (missing model / runtime, too few 3D points, ...): FAILED_PRECONDITION.
-    #[error("{0}")]
-    Precondition(String),
-    /// A referenced resource does not exist (NOT_FOUND).
-    #[error("{0}")]
-    NotFound(String),
-    /// A bug or an unexpected library failure (INTERNAL).
+    /// Anchor building or localization failed (code by kind, see [`ServiceError`]).
+    #[error(transparent)]
+    Localize(#[from] sim_localize::Error),
+    /// No frame of a batch became an anchor (FAILED_PRECONDITION).
+    #[error("no frame became an anchor: {0}")]
+    NoAnchors(String),
+    /// A map store call failed.
+    #[error(transparent)]
+    Upstream(#[from] Upstream),
+    /// A bug or a misconfiguration (INTERNAL).
     #[error("{0}")]
     Internal(String),
-    /// A map store call failed; its status is passed through with context.
-    #[error("map store: {0}")]
-    Upstream(Status),
 }
 
 impl Error {
-    /// INVALID_ARGUMENT with a message.
-    pub fn invalid(msg: impl Into<String>) -> Error {
+    /// INVALID_ARGUMENT with a message naming the field.
+    pub(crate) fn invalid(msg: impl Into<String>) -> Error {
         Error::Invalid(InvalidRequest::Other(msg.into()))
     }
 
-    /// Maps an image decoding failure of `field`.
-    pub fn decode(field: &str, e: DecodeError) -> Error {
-        match e {
-            DecodeError::TooManyPixels { .. } => Error::TooLarge(format!("{field}: {e}")),
-            _ => Error::invalid(format!("{field}: {e}")),
-        }
-    }
-
-    /// Maps a feature extraction / matching failure.
-    pub fn feature(context: &str, e: FeatureError) -> Error {
-        match e {
-            FeatureError::InvalidImage(_) | FeatureError::InvalidArgument(_) => {
-                Error::invalid(format!("{context}: {e}"))
-            }
-            _ => Error::Internal(format!("{context}: {e}")),
-        }
+    /// A map store failure.
+    pub(crate) fn map_store(status: tonic::Status) -> Error {
+        Error::Upstream(Upstream { service: "map store", status })
     }
 }
 
@@ -65,15 +49,60 @@ impl From<sim_kit::convert::ConvertError> for Error {
     }
 }
 
-impl From<Error> for Status {
-    fn from(e: Error) -> Status {
-        match e {
-            Error::Invalid(e) => e.into(),
-            Error::TooLarge(m) => Status::resource_exhausted(m),
-            Error::Precondition(m) => Status::failed_precondition(m),
-            Error::NotFound(m) => Status::not_found(m),
-            Error::Internal(m) => Status::internal(format!("localization: {m}")),
-            Error::Upstream(s) => Status::new(s.code(), format!("map store: {}", s.message())),
+impl ServiceError for Error {
+    fn code(&self) -> Code {
+        use sim_localize::Error as L;
+        match self {
+            Error::Invalid(e) => e.code(),
+            Error::Localize(L::Invalid(_)) => Code::InvalidArgument,
+            Error::Localize(L::TooLarge(_)) => Code::ResourceExhausted,
+            Error::Localize(
+                L::TooFewAnchorPoints { .. } | L::ModelMissing(_) | L::RuntimeMissing(_) | L::ModelLoad(_),
+            )
+            | Error::NoAnchors(_) => Code::FailedPrecondition,
+            Error::Localize(L::Internal(_)) | Error::Internal(_) => Code::Internal,
+            Error::Upstream(e) => e.code(),
         }
+    }
+
+    fn message(&self) -> String {
+        use sim_localize::Error as L;
+        match self {
+            Error::Localize(e @ L::ModelMissing(_)) => {
+                format!("{e} (set {} to the directory holding xfeat/xfeat.onnx)", env::MODELS_DIR)
+            }
+            Error::Localize(e @ (L::RuntimeMissing(_) | L::ModelLoad(_))) => {
+                format!("{e} (set {})", env::ORT_DYLIB_PATH)
+            }
+            Error::Localize(L::Internal(m)) | Error::Internal(m) => format!("localization: {m}"),
+            e => e.to_string(),
+        }
+    }
+}
+
+sim_kit::impl_status_from!(Error);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim_localize::Error as L;
+
+    fn status(e: impl Into<Error>) -> (Code, String) {
+        let s = tonic::Status::from(e.into());
+        (s.code(), s.message().to_string())
+    }
+
+    #[test]
+    fn library_errors_get_the_codes_of_their_kind() {
+        assert_eq!(status(L::Invalid("query.image: corrupt".into())).0, Code::InvalidArgument);
+        assert_eq!(status(L::TooLarge("query.image: pixel budget".into())).0, Code::ResourceExhausted);
+        let few = L::TooFewAnchorPoints { kept: 3, total: 9, from: "the depth image" };
+        assert_eq!(status(few).0, Code::FailedPrecondition);
+        let (c, m) = status(L::ModelMissing("/x/xfeat/xfeat.onnx".into()));
+        assert_eq!(c, Code::FailedPrecondition);
+        assert!(m.contains(env::MODELS_DIR), "{m}");
+        assert_eq!(status(L::Internal("boom".into())), (Code::Internal, "localization: boom".into()));
+        let (c, m) = status(Error::map_store(tonic::Status::not_found("anchor x")));
+        assert_eq!((c, m.as_str()), (Code::NotFound, "map store: anchor x"));
     }
 }

@@ -2,55 +2,55 @@
 //! localization (SSL), multi-shot localization of rigs and panoramas (MSL), and
 //! recomputation of alignments after a loop closure.
 //!
-//! Requests are validated first ([`validate`]), images decoded under the pixel
-//! budget and checked against their intrinsics before the map store is asked
-//! for anything. The pipeline ([`engine`], [`solve`]) is the `tum_eval`
-//! protocol of `sim-features`: ORB / RootSIFT / XFeat features, a
-//! VLAD retrieval over a vocabulary trained on the map's own anchors
-//! ([`retrieval`]; the vocabulary-free hashed bag of words stored with each
-//! anchor is the fallback for maps too small to train on — ranking never sees
-//! ground truth), joint matching of the top anchors (default 3), P3P / gP3P
-//! LO-RANSAC + LM refinement (`sim-pose`).
+//! A thin gRPC layer over `sim_localize`, which holds the algorithms: requests
+//! are validated into typed requests first (`validate`), images decoded under
+//! the pixel budget and checked against their intrinsics before the map store
+//! is asked for anything, then the library builds the anchor or localizes, and
+//! `conv` maps the result back. The pipeline is the `tum_eval` protocol of
+//! `sim-features`: ORB / RootSIFT / XFeat features, a VLAD retrieval over a
+//! vocabulary trained on the map's own anchors (the vocabulary-free hashed bag
+//! of words stored with each anchor is the fallback for maps too small to train
+//! on — ranking never sees ground truth), joint matching of the top anchors
+//! (default 3), P3P / gP3P LO-RANSAC + LM refinement (`sim-pose`).
 //!
 //! Behaviour worth knowing:
 //! * `FEATURE_TYPE_UNSPECIFIED` means ORB; anchors record the resolved type and
 //!   only anchors of the query's feature type are candidates.
 //! * A localization that cannot be trusted is a `NOT_LOCALIZED` response with a
-//!   [`pb::LocalizationFailure`](sim_proto::v1::LocalizationFailure) and a message, not an error.
+//!   `LocalizationFailure` and a message, not an error.
 //!   LOCALIZED needs >= 30 matches, >= 20 inliers, inlier ratio >= 0.1, inlier
 //!   RMS <= 1.5 px (2 px RANSAC threshold) and non-degenerate geometry.
 //! * An `Alignment` is stored whenever `device_id` is non-empty and the query
 //!   was localized (proto3 cannot tell an unset `store_alignment` from `false`,
 //!   so the device id is the trigger; `store_alignment` is not consulted).
-//! * Loop closure ([`update`]) stores recomputed alignments as new alignments
+//! * Loop closure (`update`) stores recomputed alignments as new alignments
 //!   with derived ids (`{id}-lc{n}`), since the map store has no UpdateAlignment.
-//!   Live sessions are told ([`sessions`], `SessionService.NotifySiteChange`)
+//!   Live sessions are told (`sessions`, `SessionService.NotifySiteChange`)
 //!   which alignments the new ones supersede, and of every stored panorama, so
 //!   participants' content moves with the corrected map.
+//! * Map store calls go through `sim_client::MapStoreClient` for the verified
+//!   caller (re-signed); decoded anchors are cached by (name, version).
 
-pub mod anchor;
-pub mod engine;
-pub mod error;
-pub mod extract;
-pub mod panorama;
-pub mod respond;
-pub mod retrieval;
-pub mod service;
-pub mod sessions;
-pub mod solve;
-pub mod store;
-pub mod update;
-pub mod validate;
+mod conv;
+mod error;
+mod service;
+mod sessions;
+mod store;
+mod update;
+mod validate;
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use clap::Parser;
+use sim_client::{MapStoreClient, Secret};
 use sim_kit::env;
 use sim_kit::principal::Verifier;
 use sim_kit::server::SimServer;
+use sim_localize::{Engine, Extractors, ModelPaths};
 use sim_proto::v1::localization_service_server::LocalizationServiceServer;
 
-pub use error::Error;
+pub(crate) use error::Error;
 
 /// Localization service configuration.
 #[derive(Debug, Clone, Parser)]
@@ -77,7 +77,7 @@ pub struct Config {
     pub max_image_pixels: u64,
 
     /// Directory of the learned models (`xfeat/xfeat.onnx`).
-    #[arg(long, env = "SIM_MODELS_DIR", default_value = "../shared/models")]
+    #[arg(long, env = env::MODELS_DIR, default_value = "../shared/models")]
     pub models_dir: String,
 }
 
@@ -87,34 +87,45 @@ impl Default for Config {
     }
 }
 
-/// Builds the localization server.
+/// Builds the localization server. A map store URL that is not a valid
+/// endpoint fails every call with INTERNAL ([`run`] refuses to start).
 pub fn build(config: &Config, verifier: Verifier) -> SimServer {
-    let engine = engine::Engine::new(
-        extract::Extractors::new(extract::ModelPaths::new(models_dir(config))),
-        config.max_image_pixels,
-    );
-    let store = store::MapStore::new(&config.map_store_url);
-    let svc = service::Localization::new(verifier, config.server.max_message_bytes, Arc::new(engine), Arc::new(store))
-        .with_sessions(sessions::Sessions::new(&config.session_url));
+    let engine = Engine::new(Extractors::new(model_paths(config)), config.max_image_pixels);
+    let secret = Secret::new(verifier.secret().to_vec());
+    let max = config.server.max_message_bytes;
+    let store = store::MapStore::new(MapStoreClient::connect_lazy(&config.map_store_url, secret.clone(), max));
+    let sessions = sessions::Sessions::new(&config.session_url, secret);
+    let svc = service::Localization::new(verifier, max, Arc::new(engine), Arc::new(store), sessions);
     SimServer::new("localization", config.server.serve_options())
-        .add_service(LocalizationServiceServer::new(svc).max_decoding_message_size(config.server.max_message_bytes))
+        .add_service(LocalizationServiceServer::new(svc).max_decoding_message_size(max))
 }
 
-/// The models directory: as configured when it exists, else the workspace's
-/// `../shared/models` (so tests and benches run from any directory).
-fn models_dir(config: &Config) -> std::path::PathBuf {
-    let p = std::path::PathBuf::from(&config.models_dir);
-    if p.is_dir() {
-        return p;
+/// The models directory as configured when it exists, else the workspace's
+/// `../shared/models` (so tests and benches run from any directory); ONNX
+/// Runtime from `ORT_DYLIB_PATH`, else the project-local copy under
+/// `.local/ort` if present.
+fn model_paths(config: &Config) -> ModelPaths {
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut models_dir = PathBuf::from(&config.models_dir);
+    if !models_dir.is_dir() {
+        let ws = manifest.join("../../../shared/models");
+        if ws.is_dir() {
+            models_dir = ws;
+        }
     }
-    let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/models");
-    if ws.is_dir() { ws } else { p }
+    let ort_dylib = std::env::var_os(env::ORT_DYLIB_PATH).map(PathBuf::from).or_else(|| {
+        let p = manifest.join("../../.local/ort/onnxruntime/capi/libonnxruntime.so.1.31.1");
+        p.is_file().then_some(p)
+    });
+    ModelPaths { models_dir, ort_dylib }
 }
 
 /// Runs the service until SIGINT/SIGTERM.
 pub async fn run(config: Config) -> anyhow::Result<()> {
     sim_kit::telemetry::init(config.server.log_format(), &config.server.log_filter);
     let verifier = Verifier::new(config.server.internal_secret_bytes());
+    // A bad map store URL is a configuration error: refuse to start.
+    MapStoreClient::connect_lazy(&config.map_store_url, Secret::new(Vec::new()), config.server.max_message_bytes)?;
     let (listener, _) = sim_kit::server::bind(&config.listen).await?;
     build(&config, verifier).serve(listener, sim_kit::server::shutdown_on_signal()).await?;
     Ok(())

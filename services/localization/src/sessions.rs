@@ -5,63 +5,60 @@
 //!
 //! Best effort by design: the change is already stored when this runs, and a
 //! session that misses a notification still shows it to anyone who (re)joins;
-//! a failure is logged and reported in the response as `sessions_notified`
-//! staying unset, never as a failed localization.
+//! a failure is logged, never a failed localization.
 
+use sim_client::{Secret, sign};
+use sim_kit::Principal;
+use sim_kit::names::{AlignmentName, InSite, SiteName};
 use sim_proto::v1 as pb;
 use sim_proto::v1::session_service_client::SessionServiceClient;
 use tonic::transport::{Channel, Endpoint};
 
-use crate::store::Auth;
 use crate::update::revision;
 
 /// A lazily connected session service client; `None` = not configured.
-#[derive(Debug, Clone, Default)]
-pub struct Sessions {
+#[derive(Debug, Clone)]
+pub(crate) struct Sessions {
     client: Option<SessionServiceClient<Channel>>,
+    /// Re-signs the caller for the session service, as for the map store.
+    secret: Secret,
 }
 
 impl Sessions {
     /// A notifier for the session service at `url`; empty = disabled.
-    pub fn new(url: &str) -> Self {
+    pub fn new(url: &str, secret: Secret) -> Self {
         if url.is_empty() {
-            return Self::default();
+            return Self { client: None, secret };
         }
         match Endpoint::from_shared(url.to_string()) {
-            Ok(ep) => Self { client: Some(SessionServiceClient::new(ep.connect_lazy())) },
+            Ok(ep) => Self { client: Some(SessionServiceClient::new(ep.connect_lazy())), secret },
             Err(e) => {
                 tracing::warn!(url, error = %e, "invalid session service url; live sessions will not be notified");
-                Self::default()
+                Self { client: None, secret }
             }
         }
     }
 
-    /// Publishes the change to the site's live sessions; returns how many
-    /// sessions it reached (`None` if disabled or the call failed).
+    /// Publishes the change to the site's live sessions (for `caller`).
     pub async fn notify(
         &self,
-        auth: &Auth,
-        site: &str,
+        caller: &Principal,
+        site: &SiteName,
         panoramas: Vec<String>,
         superseded: Vec<pb::AlignmentSuperseded>,
-    ) -> Option<i32> {
-        let client = self.client.clone()?;
+    ) {
+        let Some(mut client) = self.client.clone() else { return };
         if panoramas.is_empty() && superseded.is_empty() {
-            return Some(0);
+            return;
         }
-        let req =
-            pb::NotifySiteChangeRequest { site: format!("sites/{site}"), panoramas, superseded_alignments: superseded };
-        let mut client = client;
-        match client.notify_site_change(auth.wrap(req)).await {
+        let msg = pb::NotifySiteChangeRequest { site: site.to_string(), panoramas, superseded_alignments: superseded };
+        let mut req = tonic::Request::new(msg);
+        sign(caller, self.secret.bytes(), req.metadata_mut());
+        match client.notify_site_change(req).await {
             Ok(r) => {
-                let n = r.into_inner().sessions_notified;
-                tracing::info!(site, sessions = n, "live sessions notified");
-                Some(n)
+                tracing::info!(site = %site, sessions = r.into_inner().sessions_notified, "live sessions notified")
             }
-            Err(e) => {
-                tracing::warn!(site, error = %e, "could not notify live sessions");
-                None
-            }
+            Err(e) => tracing::warn!(site = %site, error = %e, "could not notify live sessions"),
         }
     }
 }
@@ -69,17 +66,15 @@ impl Sessions {
 /// For each recomputed alignment `{base}-lc{n}`, every earlier revision
 /// (`{base}`, `{base}-lc1` .. `{base}-lc{n-1}`) it supersedes: a participant
 /// may still be on any of them.
-pub fn superseded_by(recomputed: &[pb::Alignment]) -> Vec<pb::AlignmentSuperseded> {
+pub(crate) fn superseded_by(recomputed: &[pb::Alignment]) -> Vec<pb::AlignmentSuperseded> {
     let mut out = Vec::new();
     for a in recomputed {
-        let Some((parent, id)) = a.name.rsplit_once('/') else { continue };
-        let (base, rev) = revision(id);
+        let Ok(name) = AlignmentName::parse("alignment.name", &a.name) else { continue };
+        let (base, rev) = revision(name.alignment());
         for r in 0..rev {
             let old = if r == 0 { base.to_string() } else { format!("{base}-lc{r}") };
-            out.push(pb::AlignmentSuperseded {
-                old_alignment: format!("{parent}/{old}"),
-                new_alignment: a.name.clone(),
-            });
+            let Ok(old) = name.site_name().alignment(old) else { continue };
+            out.push(pb::AlignmentSuperseded { old_alignment: old.to_string(), new_alignment: a.name.clone() });
         }
     }
     out

@@ -4,79 +4,17 @@
 
 mod common;
 
+use common::stack::Stack;
 use common::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use sim_kit::CancellationToken;
 use sim_kit::convert::rigid;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier, random_secret};
 use sim_proto::v1 as pb;
-use sim_proto::v1::localization_service_client::LocalizationServiceClient;
-use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
-use tonic::transport::Channel;
-use tonic::{Code, Request};
-
-fn signed<T>(secret: &[u8], msg: T) -> Request<T> {
-    let mut h = http::HeaderMap::new();
-    Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 }
-        .sign_into(secret, &mut h);
-    let mut r = Request::new(msg);
-    for k in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-        r.metadata_mut().insert(k, h[k].to_str().unwrap().parse().unwrap());
-    }
-    r
-}
-
-async fn channel(addr: std::net::SocketAddr) -> Channel {
-    Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap()
-}
+use tonic::Code;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
-    let db = sim_store::testing::TestDb::create().await.expect("PostgreSQL test database (set SIM_TEST_ADMIN_URL)");
-    let secret = random_secret();
-    let verifier = Verifier::new(secret.clone());
-    let stop = CancellationToken::new();
-    let (ms_l, ms_a) = sim_kit::server::bind("127.0.0.1:0").await.unwrap();
-    let ms = sim_map_store::build_with_store(db.store.clone(), verifier.clone(), sim_kit::ServeOptions::default());
-    tokio::spawn(ms.serve(ms_l, stop.clone()));
-    let mut cfg = sim_localization::Config::default();
-    cfg.map_store_url = format!("http://{ms_a}");
-    let (lo_l, lo_a) = sim_kit::server::bind("127.0.0.1:0").await.unwrap();
-    tokio::spawn(sim_localization::build(&cfg, verifier).serve(lo_l, stop.clone()));
-    let mut store = MapStoreServiceClient::new(channel(ms_a).await);
-    let mut loc = LocalizationServiceClient::new(channel(lo_a).await);
-
-    store
-        .create_site(signed(
-            &secret,
-            pb::CreateSiteRequest {
-                site: Some(pb::Site { display_name: "s".into(), ..Default::default() }),
-                site_id: "s1".into(),
-                request_id: String::new(),
-            },
-        ))
-        .await
-        .unwrap();
-    let map = pb::Map {
-        display_name: "m".into(),
-        kind: pb::MapKind::PointCloud as i32,
-        frame: "m_r".into(),
-        ..Default::default()
-    };
-    let map = store
-        .create_map(signed(
-            &secret,
-            pb::CreateMapRequest {
-                parent: "sites/s1".into(),
-                map: Some(map),
-                map_id: "m1".into(),
-                request_id: String::new(),
-            },
-        ))
-        .await
-        .unwrap()
-        .into_inner()
-        .name;
+    let mut s = Stack::start(40_000_000).await;
+    let map = s.map.clone();
 
     // The 1x1 PNG of the end-to-end platform test.
     let png1 = vec![
@@ -100,7 +38,7 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
         local_pose: pose_pb("c_q", "m_q", &Isometry3::identity()),
         ..Default::default()
     };
-    let e = loc.localize(signed(&secret, tiny)).await.unwrap_err();
+    let e = s.loc.localize(tiny).await.unwrap_err();
     println!("1x1 PNG: {:?} {:?}", e.code(), e.message());
     assert_eq!(e.code(), Code::InvalidArgument);
     assert_eq!(e.message(), "query.image: image size 1x1 does not match camera 640x480");
@@ -114,7 +52,7 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
         source: Some(pb::create_anchor_request::Source::Rgbd(rgbd_view(&cam, &poses[0], 0))),
         ..Default::default()
     };
-    let anchor = loc.create_anchor(signed(&secret, req)).await.unwrap().into_inner();
+    let anchor = s.loc.create_anchor(req).await.unwrap().into_inner();
     assert_eq!(anchor.name, "sites/s1/maps/m1/anchors/a0");
     assert_eq!(anchor.feature_type, pb::FeatureType::Orb as i32);
     assert!(anchor.keypoint_count >= 100, "{}", anchor.keypoint_count);
@@ -132,7 +70,7 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
         local_pose: pose_pb("c_q", "m_q", &local),
         ..Default::default()
     };
-    let r = loc.localize(signed(&secret, req)).await.unwrap().into_inner();
+    let r = s.loc.localize(req).await.unwrap().into_inner();
     assert_eq!(r.verdict, pb::LocalizationVerdict::Localized as i32, "{}", r.message);
     let qp = rigid("q", r.query_pose.as_ref()).unwrap();
     assert_eq!((qp.from_frame.as_str(), qp.to_frame.as_str()), ("c_q", "m_r"));
@@ -154,7 +92,7 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
             reference_pose: pose_pb("c_r", "m_r", &(shift * poses[0])),
         }],
     };
-    let u = loc.update_reference_poses(signed(&secret, upd)).await.unwrap().into_inner();
+    let u = s.loc.update_reference_poses(upd).await.unwrap().into_inner();
     assert_eq!(u.anchors.len(), 1);
     assert_eq!(u.recomputed_alignments.len(), 1);
     let new = &u.recomputed_alignments[0];
@@ -172,7 +110,7 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
         local_pose: pose_pb("c_q", "m_q", &local),
         ..Default::default()
     };
-    let r2 = loc.localize(signed(&secret, req)).await.unwrap().into_inner();
+    let r2 = s.loc.localize(req).await.unwrap().into_inner();
     let qp2 = rigid("q", r2.query_pose.as_ref()).unwrap().iso;
     assert!(cm(&qp2, &(shift * poses[1])).0 < 2.0);
     assert!(r2.alignment_name.is_empty(), "no device id, nothing stored");
@@ -184,11 +122,10 @@ async fn anchors_ssl_alignment_and_loop_closure_through_the_map_store() {
             reference_pose: pose_pb("c_r", "m_r", &poses[0]),
         }],
     };
-    let u2 = loc.update_reference_poses(signed(&secret, upd)).await.unwrap().into_inner();
+    let u2 = s.loc.update_reference_poses(upd).await.unwrap().into_inner();
     assert_eq!(u2.recomputed_alignments.len(), 1);
     assert!(u2.recomputed_alignments[0].name.ends_with("-lc2"));
     assert!(cm(&rigid("t", u2.recomputed_alignments[0].transform.as_ref()).unwrap().iso, &al.iso).0 < 1e-3);
 
-    stop.cancel();
-    db.drop_db().await.unwrap();
+    s.finish().await;
 }

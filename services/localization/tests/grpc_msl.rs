@@ -43,8 +43,7 @@ async fn create_rgbd(s: &mut Stack, id: &str, view: pb::RgbdView) -> Result<pb::
         source: Some(pb::create_anchor_request::Source::Rgbd(view)),
         ..Default::default()
     };
-    let r = s.req(req);
-    s.loc.create_anchor(r).await.map(|a| a.into_inner())
+    s.loc.create_anchor(req).await.map(|a| a.into_inner())
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -63,20 +62,19 @@ async fn batch_anchors_sample_a_mapping_run_and_localize_a_query() {
         min_rotation_deg: 12.0,
         ..Default::default()
     };
-    let r = s.req(req);
-    let out = s.loc.batch_create_anchors(r).await.unwrap().into_inner();
+    let out = s.loc.batch_create_anchors(req).await.unwrap().into_inner();
     println!("batch: kept frames {:?}, {} anchors", out.kept_frames, out.anchors.len());
     assert_eq!(out.kept_frames, vec![0, 3, 9]);
     assert_eq!(out.anchors.len(), 3);
     // Stored with their poses: the anchor of frame 3 sits where camera 3 was.
     let p3 = rigid("p", out.anchors[1].reference_pose.as_ref()).unwrap().iso;
     assert!(cm(&p3, &poses[3]).0 < 1e-6);
-    let r = s.req(pb::ListAnchorsRequest { parent: s.map.clone(), page_size: 50, ..Default::default() });
+    let r = pb::ListAnchorsRequest { parent: s.map.clone(), page_size: 50, ..Default::default() };
     assert_eq!(s.store.list_anchors(r).await.unwrap().into_inner().anchors.len(), 3);
 
     // A query between two kept frames localizes against the batch's anchors.
     let q = render(&cam, &poses[4], 0.0, 40);
-    let r = s.req(localize_req(&s.map, &cam, &q, &Isometry3::identity()));
+    let r = localize_req(&s.map, &cam, &q, &Isometry3::identity());
     let resp = s.loc.localize(r).await.unwrap().into_inner();
     assert!(localized(&resp), "{}", resp.message);
     let est = rigid("q", resp.query_pose.as_ref()).unwrap().iso;
@@ -91,7 +89,7 @@ async fn batch_anchors_sample_a_mapping_run_and_localize_a_query() {
     let mut f = rgbd_view(&cam, &poses[0], 1);
     let d = f.depth.as_mut().unwrap();
     d.data = vec![0; d.data.len()];
-    let r = s.req(pb::BatchCreateAnchorsRequest { parent: s.map.clone(), frames: vec![f], ..Default::default() });
+    let r = pb::BatchCreateAnchorsRequest { parent: s.map.clone(), frames: vec![f], ..Default::default() };
     let e = s.loc.batch_create_anchors(r).await.unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition, "{}", e.message());
     assert!(e.message().contains("frames[0]"), "{}", e.message());
@@ -112,7 +110,7 @@ async fn rig_localizes_when_only_some_cameras_overlap_an_anchor() {
         cams.iter().enumerate().map(|(i, c)| render(&cam, c, 0.0, 50 + i as u64)).collect();
 
     // Camera 2 looks away from the pier: alone it is not localized.
-    let r = s.req(localize_req(&s.map, &cam, &frames[2], &(mq_from_mr * cams[2])));
+    let r = localize_req(&s.map, &cam, &frames[2], &(mq_from_mr * cams[2]));
     let alone = s.loc.localize(r).await.unwrap().into_inner();
     println!("camera 2 alone: {} ({} inliers)", alone.message, alone.inlier_count);
     assert!(!localized(&alone));
@@ -127,8 +125,7 @@ async fn rig_localizes_when_only_some_cameras_overlap_an_anchor() {
         })
         .collect();
     let req = pb::LocalizeRigRequest { map: s.map.clone(), device_id: "rig-1".into(), images, ..Default::default() };
-    let r = s.req(req);
-    let resp = s.loc.localize_rig(r).await.unwrap().into_inner();
+    let resp = s.loc.localize_rig(req).await.unwrap().into_inner();
     assert!(localized(&resp), "{}", resp.message);
     assert_eq!(resp.anchors_used, vec![a0.name.clone()]);
     // Reported pose: camera 0 in the reference map; alignment: m_q -> m_r.
@@ -154,8 +151,7 @@ async fn rig_localizes_when_only_some_cameras_overlap_an_anchor() {
             local_pose: pose_pb("c_q", to, &cams[i]),
         });
     }
-    let r = s.req(bad);
-    let e = s.loc.localize_rig(r).await.unwrap_err();
+    let e = s.loc.localize_rig(bad).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
     assert!(e.message().contains("images[1].local_pose.to_frame"), "{}", e.message());
     s.finish().await;
@@ -177,8 +173,7 @@ async fn panorama_localizes_over_grpc_and_is_stored_in_place() {
         panorama_id: "p1".into(),
         ..Default::default()
     };
-    let r = s.req(req);
-    let out = s.loc.localize_panorama(r).await.unwrap().into_inner();
+    let out = s.loc.localize_panorama(req).await.unwrap().into_inner();
     let res = out.result.unwrap();
     assert!(localized(&res), "{}", res.message);
     let est = rigid("q", res.query_pose.as_ref()).unwrap().iso;
@@ -192,17 +187,17 @@ async fn panorama_localizes_over_grpc_and_is_stored_in_place() {
     // Stored as a panorama resource at the estimated pose, readable from the map store.
     let p = out.panorama.unwrap();
     assert_eq!(p.name, format!("{}/panoramas/p1", s.map));
-    let r = s.req(pb::GetPanoramaRequest { name: p.name.clone() });
+    let r = pb::GetPanoramaRequest { name: p.name.clone() };
     let back = s.store.get_panorama(r).await.unwrap().into_inner();
     let stored = rigid("p", back.pose.as_ref()).unwrap().iso;
     assert!(cm(&stored, &est).0 < 1e-6);
     assert_eq!(back.camera.map(|c| (c.width, c.height)), Some((1024, 512)));
     // Not 2:1: INVALID_ARGUMENT.
-    let r = s.req(pb::LocalizePanoramaRequest {
+    let r = pb::LocalizePanoramaRequest {
         map: s.map.clone(),
         image: image(&render(&cam, &poses[0], 0.0, 1)),
         ..Default::default()
-    });
+    };
     let e = s.loc.localize_panorama(r).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
     assert!(e.message().contains("2:1"), "{}", e.message());
@@ -229,8 +224,7 @@ async fn position_hint_restricts_the_candidate_anchors() {
     let mut ask = async |h: Option<pb::PositionHint>| {
         let mut req = localize_req(&s.map, &cam, &q, &Isometry3::identity());
         req.position_hint = h;
-        let r = s.req(req);
-        s.loc.localize(r).await.unwrap().into_inner()
+        s.loc.localize(req).await.unwrap().into_inner()
     };
     // Without a hint both anchors are candidates.
     let r = ask(None).await;
@@ -281,7 +275,7 @@ async fn png16_depth_at_tum_scale_and_bad_depth_or_huge_images() {
     let a = create_rgbd(&mut s, "png16", view(png_depth(5000.0, &f))).await.unwrap();
     assert!(a.keypoint_count >= 100, "{}", a.keypoint_count);
     let q = render(&cam, &poses[1], 0.0, 4);
-    let r = s.req(localize_req(&s.map, &cam, &q, &Isometry3::identity()));
+    let r = localize_req(&s.map, &cam, &q, &Isometry3::identity());
     let resp = s.loc.localize(r).await.unwrap().into_inner();
     assert!(localized(&resp), "{}", resp.message);
     let (dt, dr) = cm(&rigid("q", resp.query_pose.as_ref()).unwrap().iso, &poses[1]);
@@ -325,8 +319,7 @@ async fn png16_depth_at_tum_scale_and_bad_depth_or_huge_images() {
     bomb.extend_from_slice(&[8, 0, 0, 0, 0, 0, 0, 0, 0]);
     let mut req = localize_req(&s.map, &cam, &q, &Isometry3::identity());
     req.image = Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: bomb.clone() });
-    let r = s.req(req);
-    let e = s.loc.localize(r).await.unwrap_err();
+    let e = s.loc.localize(req).await.unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
     assert!(e.message().contains("pixel budget"), "{}", e.message());
     let mut d = png_depth(5000.0, &f);

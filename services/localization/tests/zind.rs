@@ -1,6 +1,6 @@
-//! Real panoramas (ZInD sample tour, 2048x1024 equirectangular JPEGs): cubemap
-//! and panorama-to-panorama plumbing through gRPC. Skipped without the data
-//! unless CI=true.
+//! Real panoramas (ZInD sample tour, 2048x1024 equirectangular JPEGs):
+//! panorama-to-panorama localization through gRPC (the cubemap faces of real
+//! panoramas are tested in sim-localize). Skipped without the data unless CI=true.
 //!
 //! ZInD's annotated poses are annotation-grade, not 6-DoF truth: a 2D floor
 //! plan position and a yaw from manual alignment of each room's layout to the
@@ -29,20 +29,15 @@ use sim_features::ColorMode;
 use sim_geometry::camera::Equirectangular;
 use sim_geometry::cubemap::{CubemapSpec, cubemap_faces};
 use sim_kit::convert::rigid;
-use sim_localization::panorama;
+use sim_localize::view::render_face;
 use sim_proto::v1 as pb;
 
 fn zind_dir() -> Option<PathBuf> {
-    let base = std::env::var_os("SIM_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    let dir = base.join("zind_tour").join("panos");
-    if dir.is_dir() {
-        return Some(dir);
+    let dir = sim_data::find("zind_tour", "panos").unwrap();
+    if dir.is_none() {
+        println!("skipped: no data");
     }
-    assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but no data at {}", dir.display());
-    println!("skipped: no data ({} not found)", dir.display());
-    None
+    dir.map(|d| d.join("panos"))
 }
 
 fn png_grey(px: &[u8], w: u32, h: u32) -> Vec<u8> {
@@ -61,39 +56,6 @@ fn grey_pano(path: &std::path::Path) -> (Vec<u8>, u32, u32) {
     (m.data_bytes().unwrap().to_vec(), m.cols() as u32, m.rows() as u32)
 }
 
-#[test]
-fn real_panoramas_give_textured_cubemap_faces() {
-    let Some(dir) = zind_dir() else { return };
-    let engine = engine();
-    let mut side_textured = Vec::new();
-    for name in [
-        "floor_01_partial_room_09_pano_2.jpg",
-        "floor_01_partial_room_06_pano_11.jpg",
-        "floor_01_partial_room_15_pano_34.jpg",
-    ] {
-        let data = std::fs::read(dir.join(name)).unwrap();
-        let img = pb::EncodedImage { encoding: pb::ImageEncoding::Jpeg as i32, data };
-        let (views, pano) = panorama::views(&engine, pb::FeatureType::Orb, &img, 6, 0).unwrap();
-        let counts: Vec<usize> = views.iter().map(|v| v.features.len()).collect();
-        println!(
-            "{name}: {}x{}, 6 faces of {} px, ORB keypoints per face {counts:?}",
-            pano.width,
-            pano.height,
-            pano.width / 4
-        );
-        assert_eq!((pano.width, pano.height), (2048, 1024));
-        assert_eq!(views.len(), 6);
-        side_textured.push(counts[..4].iter().filter(|&&c| c >= 200).count());
-        // Every keypoint's bearing is a unit vector inside its face's 90° frustum (z >= 1/sqrt 3 at the corners).
-        for v in &views {
-            assert!(v.bearings.iter().all(|b| (b.norm() - 1.0).abs() < 1e-9 && b.z > 0.57));
-        }
-    }
-    println!("side faces with >= 200 keypoints: {side_textured:?}");
-    // Indoor side faces are mostly textured (a blank wall or window may not be).
-    assert!(side_textured.iter().all(|&n| n >= 3), "{side_textured:?}");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
     let Some(dir) = zind_dir() else { return };
@@ -104,7 +66,7 @@ async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
     let radius = 3.0;
     let faces = cubemap_faces(&CubemapSpec { faces: 4, face_size: 512, fov_deg: 90.0 });
     for (i, face) in faces.iter().enumerate() {
-        let m = panorama::render_face(face, &px, &pano).unwrap();
+        let m = render_face(face, &px, &pano).unwrap();
         let cam = &face.camera;
         let depth: Vec<f32> = (0..cam.height)
             .flat_map(|j| (0..cam.width).map(move |i| (i, j)))
@@ -133,8 +95,7 @@ async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
             source: Some(pb::create_anchor_request::Source::Rgbd(view)),
             ..Default::default()
         };
-        let r = s.req(req);
-        let a = s.loc.create_anchor(r).await.unwrap().into_inner();
+        let a = s.loc.create_anchor(req).await.unwrap().into_inner();
         println!("anchor {} ({}): {} keypoints", a.name, face.name, a.keypoint_count);
     }
     // B = A turned: B(u) = A(u - shift), i.e. bearings d_B = R_y(delta) d_A with
@@ -156,8 +117,7 @@ async fn real_panorama_turned_by_a_known_yaw_localizes_against_its_own_faces() {
         panorama_id: "zind-turned".into(),
         ..Default::default()
     };
-    let r = s.req(req);
-    let out = s.loc.localize_panorama(r).await.unwrap().into_inner();
+    let out = s.loc.localize_panorama(req).await.unwrap().into_inner();
     let res = out.result.unwrap();
     assert_eq!(res.verdict, pb::LocalizationVerdict::Localized as i32, "{}", res.message);
     let est = rigid("q", res.query_pose.as_ref()).unwrap().iso;

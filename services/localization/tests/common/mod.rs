@@ -1,4 +1,4 @@
-//! Rendered ground truth for the localization tests (sim-scene bridge abutment).
+//! Rendered ground truth for the gRPC tests (sim-scene bridge abutment) as API messages.
 #![allow(dead_code, clippy::unwrap_used)]
 
 pub mod stack;
@@ -8,8 +8,6 @@ use std::sync::OnceLock;
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use sim_geometry::camera::PinholeCamera;
 use sim_kit::convert::rigid_to_pb;
-use sim_localization::engine::Engine;
-use sim_localization::extract::{Extractors, ModelPaths};
 use sim_proto::v1 as pb;
 use sim_scene::library::{BridgeConfig, BridgeScene, bridge_abutment_with};
 use sim_scene::{Frame, RenderOptions, SensorNoise, render_pinhole};
@@ -22,10 +20,6 @@ pub fn bridge() -> &'static BridgeScene {
 /// Orbit poses around the pier (5° apart), camera-to-world.
 pub fn orbit() -> Vec<Isometry3<f64>> {
     bridge().trajectory(72)
-}
-
-pub fn engine() -> Engine {
-    Engine::new(Extractors::new(ModelPaths::new("/nonexistent-models")), 40_000_000)
 }
 
 pub fn camera(w: u32, h: u32, hfov: f64) -> PinholeCamera {

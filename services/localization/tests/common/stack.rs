@@ -1,19 +1,19 @@
 //! The localization service and the real map store on a fresh PostgreSQL
-//! database, both on real gRPC servers bound to port 0, with a signed admin
-//! principal (what the gateway would forward).
+//! database, both on real gRPC servers bound to port 0, called with a signed
+//! admin principal (what the gateway would forward).
 
+use sim_client::Sign;
 use sim_kit::CancellationToken;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier, random_secret};
+use sim_kit::principal::{Principal, Role, Verifier, random_secret};
 use sim_proto::v1 as pb;
 use sim_proto::v1::localization_service_client::LocalizationServiceClient;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
-use tonic::Request;
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
 pub struct Stack {
-    pub secret: Vec<u8>,
-    pub loc: LocalizationServiceClient<Channel>,
-    pub store: MapStoreServiceClient<Channel>,
+    pub loc: LocalizationServiceClient<InterceptedService<Channel, Sign>>,
+    pub store: MapStoreServiceClient<InterceptedService<Channel, Sign>>,
     /// `sites/s1/maps/m1`.
     pub map: String,
     stop: CancellationToken,
@@ -39,20 +39,17 @@ impl Stack {
         cfg.max_image_pixels = max_pixels;
         let (lo_l, lo_a) = sim_kit::server::bind("127.0.0.1:0").await.unwrap();
         tokio::spawn(sim_localization::build(&cfg, verifier).serve(lo_l, stop.clone()));
-        let store = MapStoreServiceClient::new(channel(ms_a).await).max_decoding_message_size(64 << 20);
-        let loc = LocalizationServiceClient::new(channel(lo_a).await)
+        let admin = Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 };
+        let sign = Sign::new(admin, &secret);
+        let store = MapStoreServiceClient::with_interceptor(channel(ms_a).await, sign.clone())
+            .max_decoding_message_size(64 << 20);
+        let loc = LocalizationServiceClient::with_interceptor(channel(lo_a).await, sign)
             .max_decoding_message_size(64 << 20)
             .max_encoding_message_size(64 << 20);
-        let mut s = Stack { secret, loc, store, map: String::new(), stop, db };
+        let mut s = Stack { loc, store, map: String::new(), stop, db };
         let site = pb::Site { display_name: "s".into(), ..Default::default() };
-        s.store
-            .create_site(s.req(pb::CreateSiteRequest {
-                site: Some(site),
-                site_id: "s1".into(),
-                request_id: String::new(),
-            }))
-            .await
-            .unwrap();
+        let req = pb::CreateSiteRequest { site: Some(site), site_id: "s1".into(), request_id: String::new() };
+        s.store.create_site(req).await.unwrap();
         let map = pb::Map {
             display_name: "m".into(),
             kind: pb::MapKind::PointCloud as i32,
@@ -65,20 +62,8 @@ impl Stack {
             map_id: "m1".into(),
             request_id: String::new(),
         };
-        s.map = s.store.create_map(s.req(req)).await.unwrap().into_inner().name;
+        s.map = s.store.create_map(req).await.unwrap().into_inner().name;
         s
-    }
-
-    /// `msg` with the signed admin principal.
-    pub fn req<T>(&self, msg: T) -> Request<T> {
-        let mut h = http::HeaderMap::new();
-        Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 }
-            .sign_into(&self.secret, &mut h);
-        let mut r = Request::new(msg);
-        for k in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-            r.metadata_mut().insert(k, h[k].to_str().unwrap().parse().unwrap());
-        }
-        r
     }
 
     /// Stops the servers and drops the database.

@@ -1,9 +1,11 @@
 //! The localization solver shared by SSL, rig MSL and panoramas (thesis
-//! Eq. 4.3/4.4, 5.3): rank anchors by global descriptor, match each query view
-//! against its top anchors, lift anchor points into the map
-//! (`X^{m_r} = T_{c_r}^{m_r} X^{c_r}`), solve the absolute pose with
+//! Eq. 4.4 `SSL_Q`, Eq. 5.2-5.3): rank anchors by global descriptor, match
+//! each query view against its top anchors, lift anchor points into the map
+//! (`X^{m_r} = T_{c_r}^{m_r} X^{c_r}`, Eq. 5.1), and estimate the rig pose with
 //! `sim_pose::estimate_pose` (P3P for central queries, gP3P for non-central
-//! rigs) and grade the result.
+//! rigs, LO-RANSAC + LM minimising the re-projection error of Eq. 5.3 over all
+//! views `K^{qi} T_{m_q}^{c_qi} T_{m_r}^{m_q} X^{m_r}` of Eq. 5.2), then grade
+//! the result.
 //!
 //! Anchors are added adaptively ("use several retrieved anchors jointly when
 //! one is not enough", issue 4): round `r` matches every view against its
@@ -14,13 +16,25 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use nalgebra::{Point3, Unit, Vector3};
 use sim_features::{AnchorFeatures, Features, GlobalDescriptor, MatchOptions, match_descriptors};
+use sim_geometry::{CamRef, MapRef, Transform};
 use sim_pose::{Camera, Observation, PoseError, RansacOptions, estimate_pose};
-use sim_proto::v1::LocalizationFailure as Failure;
 
-use crate::Error;
 use crate::retrieval::Retriever;
+use crate::{Error, Rig};
+
+/// Why a query was not localized.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Failure {
+    /// No anchor of the query's feature type (near the position hint).
+    NoCandidateAnchors,
+    TooFewMatches,
+    TooFewInliers,
+    /// Inliers, but nearly collinear points.
+    DegenerateGeometry,
+    HighReprojectionError,
+}
 
 /// An anchor as the solver needs it (decoded once, cached by name + version).
 #[derive(Debug, Clone)]
@@ -29,7 +43,7 @@ pub struct CandidateAnchor {
     pub name: String,
     pub version: i64,
     /// `T_{c_r}^{m_r}`.
-    pub map_from_ref: Isometry3<f64>,
+    pub map_from_ref: Transform<MapRef, CamRef>,
     /// Frame names of the reference pose (`from` = camera, `to` = map).
     pub ref_frame: String,
     pub map_frame: String,
@@ -42,8 +56,8 @@ pub struct CandidateAnchor {
 pub struct QueryView {
     pub features: Features,
     pub bearings: Vec<Unit<Vector3<f64>>>,
-    /// `rig_from_camera` = `T_{c_qi}^{m_q}` for rigs, the face rotation for
-    /// panoramas, identity for a single image.
+    /// Its `rig_from_camera` is `T_{c_qi}^{m_q}` for rigs, the face rotation
+    /// for panoramas, identity for a single image.
     pub camera: Camera,
 }
 
@@ -98,8 +112,10 @@ pub struct Solution {
     /// `None` = localized.
     pub failure: Option<Failure>,
     pub message: String,
-    /// `T_{m_r}^{rig}` (rig-from-map), when a pose was estimated at all.
-    pub rig_from_map: Option<Isometry3<f64>>,
+    /// `T_{m_r}^{rig}` (rig-from-map), when a pose was estimated at all; for a
+    /// rig whose cameras are posed in the device map this is the alignment
+    /// `T_{m_r}^{m_q}` itself (Eq. 5.3).
+    pub rig_from_map: Option<Transform<Rig, MapRef>>,
     /// Anchors with inliers, most inliers first: (anchor, inliers).
     pub used: Vec<(Arc<CandidateAnchor>, usize)>,
     pub matches: usize,
@@ -208,6 +224,7 @@ impl Matches {
         self.anchors_matched += 1;
         for m in ms {
             let p = a.features.points[m.train as usize];
+            // Eq. 5.1: X^{m_r} = T_{c_r}^{m_r} X^{c_r}.
             let pw = a.map_from_ref * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             self.obs.push(Observation { camera: ci, bearing: v.bearings[m.query as usize], point: pw });
             self.obs_anchor.push(ai);
@@ -293,7 +310,7 @@ fn solve_matches(
     Ok(Solution {
         failure,
         message,
-        rig_from_map: Some(est.rig_from_world),
+        rig_from_map: Some(Transform::from_isometry(est.rig_from_world)),
         used,
         matches: n,
         inliers: est.num_inliers,

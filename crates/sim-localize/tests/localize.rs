@@ -1,4 +1,4 @@
-//! Engine tests on rendered scenes with exact ground truth.
+//! Anchors, SSL, rigs and panoramas on rendered scenes with exact ground truth.
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -6,20 +6,9 @@ mod common;
 use common::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use sim_geometry::camera::Equirectangular;
-use sim_localization::engine::alignment;
-use sim_localization::panorama;
-use sim_localization::solve::{CandidateAnchor, SolveOptions, solve};
-use sim_proto::v1 as pb;
+use sim_geometry::{CamQuery, MapQuery, Transform};
+use sim_localize::{CandidateAnchor, PosedImage, SolveOptions, solve};
 use sim_scene::{RenderOptions, render_equirect};
-
-const ORB: pb::FeatureType = pb::FeatureType::Orb;
-
-fn anchor_at(i: usize, cam: &sim_geometry::camera::PinholeCamera) -> std::sync::Arc<CandidateAnchor> {
-    let poses = orbit();
-    let built = engine().rgbd_anchor(ORB, &rgbd_view(cam, &poses[i], i as u64)).unwrap();
-    assert!(built.features.points.len() >= 100, "{} anchor points", built.features.points.len());
-    CandidateAnchor::from_built(&format!("a{i}"), built, poses[i])
-}
 
 #[test]
 fn ssl_rgbd_anchor_localizes_a_nearby_query_within_2cm() {
@@ -27,12 +16,9 @@ fn ssl_rgbd_anchor_localizes_a_nearby_query_within_2cm() {
     let poses = orbit();
     let a = anchor_at(0, &cam);
     let q = render(&cam, &poses[1], 0.0, 99);
-    let view = engine()
-        .pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
-        .unwrap();
-    let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
+    let sol = solve(&[ssl_view(&cam, &q)], &[a], &SolveOptions::default()).unwrap();
     assert!(sol.localized(), "{}", sol.message);
-    let est = sol.rig_from_map.unwrap().inverse();
+    let est = *sol.rig_from_map.unwrap().inverse().isometry();
     let (dt, dr) = cm(&est, &poses[1]);
     let fid = fiducial_error_cm(&est, &poses[1]);
     println!(
@@ -41,30 +27,37 @@ fn ssl_rgbd_anchor_localizes_a_nearby_query_within_2cm() {
     );
     assert!(dt < 2.0 && dr < 1.0, "{dt} cm {dr} deg");
     // Eq. 4.3 with a device map: the alignment maps the device map onto the reference map.
-    let local =
-        Isometry3::from_parts(Translation3::new(1.0, -2.0, 0.5), UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3));
-    let t = alignment(&est, &local);
-    assert!(((t * local) * poses[1].inverse()).translation.vector.norm() < 0.02);
+    let local: Transform<MapQuery, CamQuery> = Transform::from_isometry(Isometry3::from_parts(
+        Translation3::new(1.0, -2.0, 0.5),
+        UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3),
+    ));
+    let place = sol.place(&Transform::identity(), Some(&local)).unwrap();
+    assert_eq!(place.map_frame, "m_r");
+    let t = place.alignment.unwrap();
+    assert!(((t * local).isometry() * poses[1].inverse()).translation.vector.norm() < 0.02);
+    // The observation of the anchor: the query in the anchor's camera.
+    let obs = sol.observations(&place.map_from_query);
+    assert_eq!((obs.len(), obs[0].anchor.as_str(), obs[0].inliers), (1, "a0", sol.inliers));
+    let q_in_a = poses[0].inverse() * poses[1];
+    assert!(cm(obs[0].query_in_anchor.isometry(), &q_in_a).0 < 2.0);
 }
 
 #[test]
 fn posed_images_anchor_triangulates_and_localizes() {
     let cam = camera(512, 384, 60.0);
     let poses = orbit();
-    let posed = |i: usize| {
-        let f = render(&cam, &poses[i], 0.0, i as u64);
-        pb::PosedImage { image: image(&f), camera: Some(intrinsics(&cam)), pose: pose_pb("c_r", "m_r", &poses[i]) }
+    let posed = |i: usize| PosedImage {
+        image: image(&render(&cam, &poses[i], 0.0, i as u64)),
+        camera: cam,
+        pose: reference(&poses[i]),
     };
-    let built = engine().posed_anchor(ORB, &[posed(0), posed(2)]).unwrap();
+    let built = engine().posed_anchor(ORB, "posed_images.images", &[posed(0), posed(2)]).unwrap();
     println!("triangulated anchor: {} points", built.features.points.len());
-    let a = CandidateAnchor::from_built("t0", built, poses[0]);
+    let a = CandidateAnchor::from_built("t0", built, reference(&poses[0]));
     let q = render(&cam, &poses[1], 0.0, 7);
-    let view = engine()
-        .pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
-        .unwrap();
-    let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
+    let sol = solve(&[ssl_view(&cam, &q)], &[a], &SolveOptions::default()).unwrap();
     assert!(sol.localized(), "{}", sol.message);
-    let (dt, dr) = cm(&sol.rig_from_map.unwrap().inverse(), &poses[1]);
+    let (dt, dr) = cm(sol.rig_from_map.unwrap().inverse().isometry(), &poses[1]);
     println!("posed-anchor SSL: err {dt:.2} cm {dr:.3} deg");
     assert!(dt < 3.0 && dr < 1.0, "{dt} cm {dr} deg");
 }
@@ -83,19 +76,24 @@ fn rig_of_three_cameras_solves_when_one_sees_nothing_of_the_anchors() {
         .enumerate()
         .map(|(i, c)| {
             let f = render(&cam, c, 0.0, 50 + i as u64);
-            engine().pinhole_view(ORB, "rig", image(&f).as_ref(), Some(&intrinsics(&cam)), mq_from_mr * c).unwrap()
+            engine().pinhole_view(ORB, "rig", &image(&f), &cam, Transform::from_isometry(mq_from_mr * c)).unwrap()
         })
         .collect();
     let sol = solve(&views, &[a], &SolveOptions::default()).unwrap();
     assert!(sol.localized(), "{}", sol.message);
-    let (dt, dr) = cm(&sol.rig_from_map.unwrap(), &mq_from_mr);
-    let est_q0 = sol.rig_from_map.unwrap().inverse() * (mq_from_mr * cams[0]);
+    let rig_from_map = *sol.rig_from_map.unwrap().isometry();
+    let (dt, dr) = cm(&rig_from_map, &mq_from_mr);
+    let est_q0 = rig_from_map.inverse() * (mq_from_mr * cams[0]);
     println!(
         "rig MSL: {} inliers, alignment err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm",
         sol.inliers,
         fiducial_error_cm(&est_q0, &cams[0])
     );
     assert!(dt < 3.0 && dr < 1.0, "{dt} cm {dr} deg");
+    // Placed through camera 0, Eq. 4.3 gives the same alignment back.
+    let local0: Transform<MapQuery, CamQuery> = Transform::from_isometry(mq_from_mr * cams[0]);
+    let place = sol.place(&Transform::from_isometry(*local0.isometry()), Some(&local0)).unwrap();
+    assert!(cm(place.alignment.unwrap().isometry(), &rig_from_map.inverse()).0 < 1e-9);
 }
 
 #[test]
@@ -103,11 +101,7 @@ fn anchors_are_added_only_while_the_pose_is_not_confident() {
     let cam = camera(512, 384, 60.0);
     let poses = orbit();
     let anchors = vec![anchor_at(0, &cam), anchor_at(2, &cam), anchor_at(4, &cam)];
-    let q = render(&cam, &poses[1], 0.0, 11);
-    let view = engine()
-        .pinhole_view(ORB, "query", image(&q).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
-        .unwrap();
-    let views = [view];
+    let views = [ssl_view(&cam, &render(&cam, &poses[1], 0.0, 11))];
     let one = solve(&views, &anchors, &SolveOptions::default()).unwrap();
     let all = solve(&views, &anchors, &SolveOptions { confident_inliers: usize::MAX, ..Default::default() }).unwrap();
     println!(
@@ -123,7 +117,7 @@ fn anchors_are_added_only_while_the_pose_is_not_confident() {
         solve(&views, &anchors, &SolveOptions { confident_inliers: one.inliers + 1, ..Default::default() }).unwrap();
     assert!(strict.localized() && strict.anchors_matched >= 2 && strict.matches > one.matches, "{}", strict.message);
     for s in [&one, &all, &strict] {
-        let (dt, dr) = cm(&s.rig_from_map.unwrap().inverse(), &poses[1]);
+        let (dt, dr) = cm(s.rig_from_map.unwrap().inverse().isometry(), &poses[1]);
         assert!(dt < 2.0 && dr < 1.0, "{dt} cm {dr} deg");
     }
 }
@@ -136,11 +130,11 @@ fn panorama_localizes_against_rgbd_anchors() {
     let pano_pose = poses[1];
     let pano = Equirectangular::new(1024, 512);
     let f = render_equirect(&bridge().scene, &pano, &pano_pose, &RenderOptions::default());
-    let (views, _) = panorama::views(&engine(), ORB, &image(&f).unwrap(), 4, 0).unwrap();
+    let (views, _) = engine().panorama_views(ORB, "image", &image(&f), 4, None).unwrap();
     assert_eq!(views.len(), 4);
     let sol = solve(&views, &anchors, &SolveOptions::default()).unwrap();
     assert!(sol.localized(), "{}", sol.message);
-    let est = sol.rig_from_map.unwrap().inverse();
+    let est = *sol.rig_from_map.unwrap().inverse().isometry();
     let (dt, dr) = cm(&est, &pano_pose);
     println!(
         "panorama: {} inliers, err {dt:.2} cm {dr:.3} deg, fiducial {:.2} cm",
@@ -162,11 +156,9 @@ fn a_different_scene_is_not_localized() {
     )
     .unwrap();
     let f = sim_scene::render_pinhole(&wall.scene, &cam, &pose, &RenderOptions::default());
-    let view = engine()
-        .pinhole_view(ORB, "query", image(&f).as_ref(), Some(&intrinsics(&cam)), Isometry3::identity())
-        .unwrap();
-    let sol = solve(&[view], &[a], &SolveOptions::default()).unwrap();
+    let sol = solve(&[ssl_view(&cam, &f)], &[a], &SolveOptions::default()).unwrap();
     println!("other scene: {:?} {}", sol.failure, sol.message);
     assert!(!sol.localized());
     assert!(sol.failure.is_some());
+    assert!(sol.place(&Transform::identity(), None).is_none());
 }

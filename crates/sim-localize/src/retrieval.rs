@@ -1,4 +1,5 @@
-//! Image retrieval among a map's anchors: VLAD (Jegou et al., CVPR 2010, with
+//! Image retrieval among a map's anchors (thesis §5.2: the bag-of-words
+//! vectors `V_{qi}`, `V_{rj}` compared to pick the anchors to match): VLAD (Jegou et al., CVPR 2010, with
 //! the power-law + intra-normalisation of Arandjelovic & Zisserman, CVPR 2013)
 //! over a k-means vocabulary trained on the map's own anchor descriptors, as
 //! the issue asks ("trained on the site's own anchors"); cosine similarity
@@ -22,6 +23,7 @@ use sim_features::{Descriptors, GlobalDescriptor, Retrieval, Vocabulary};
 
 use crate::Error;
 use crate::anchor::global_descriptor;
+use crate::extract::FeatureType;
 use crate::solve::CandidateAnchor;
 
 /// Clusters of the vocabulary (as the `tum_eval` library protocol).
@@ -51,24 +53,19 @@ impl Retriever {
     }
 
     /// VLAD under `vocab` with the anchors' VLADs already computed (`globals[i]` for `anchors[i]`).
-    pub fn vlad(vocab: Arc<Vocabulary>, globals: Vec<GlobalDescriptor>) -> Self {
+    fn vlad(vocab: Arc<Vocabulary>, globals: Vec<GlobalDescriptor>) -> Self {
         let id = vocab.id();
         Self { vocab: Some((vocab, id)), globals }
     }
 
     /// Trains a vocabulary on `anchors` and encodes them (tests and one-off use;
-    /// the service keeps vocabularies in an [`Indexes`] cache). Falls back to
+    /// a server keeps vocabularies in an [`Indexes`] cache). Falls back to
     /// the hashed descriptors when there is too little to train on.
     pub fn train(anchors: &[Arc<CandidateAnchor>]) -> Result<Self, Error> {
         let Some(vocab) = train_vocabulary(anchors)? else { return Ok(Self::hashed()) };
         let id = vocab.id();
         let globals = anchors.iter().map(|a| encode(&vocab, id, &a.features.descriptors)).collect::<Result<_, _>>()?;
         Ok(Self::vlad(Arc::new(vocab), globals))
-    }
-
-    /// `true` when ranking by VLAD.
-    pub fn is_vlad(&self) -> bool {
-        self.vocab.is_some()
     }
 
     /// The `k` best anchors for a query descriptor set, best first, as indices into `anchors`.
@@ -98,7 +95,7 @@ fn encode(vocab: &Vocabulary, id: u64, d: &Descriptors) -> Result<GlobalDescript
 
 /// k-means vocabulary over the descriptors of `anchors` (sorted by name for
 /// determinism); `None` when fewer than two anchors or too few descriptors.
-pub fn train_vocabulary(anchors: &[Arc<CandidateAnchor>]) -> Result<Option<Vocabulary>, Error> {
+fn train_vocabulary(anchors: &[Arc<CandidateAnchor>]) -> Result<Option<Vocabulary>, Error> {
     if anchors.len() < 2 {
         return Ok(None);
     }
@@ -137,15 +134,15 @@ struct MapIndex {
 /// One map's slot: locked while training so a vocabulary is trained once.
 type Slot = Arc<Mutex<Option<MapIndex>>>;
 
-/// The service's vocabularies, one per (map, feature type).
+/// A process's vocabularies, one per (map, feature type).
 #[derive(Debug, Default)]
 pub struct Indexes {
-    maps: Mutex<HashMap<(String, i32), Slot>>,
+    maps: Mutex<HashMap<(String, FeatureType), Slot>>,
 }
 
 impl Indexes {
     /// The retriever for `anchors` of `map` (blocking: may train a vocabulary).
-    pub fn retriever(&self, map: &str, ft: i32, anchors: &[Arc<CandidateAnchor>]) -> Result<Retriever, Error> {
+    pub fn retriever(&self, map: &str, ft: FeatureType, anchors: &[Arc<CandidateAnchor>]) -> Result<Retriever, Error> {
         let slot = {
             let mut m = self.maps.lock().map_err(|_| Error::Internal("index lock poisoned".into()))?;
             m.entry((map.to_string(), ft)).or_default().clone()
