@@ -4,16 +4,17 @@
 use std::sync::Arc;
 
 use sim_kit::convert;
+use sim_kit::names::AlignmentName;
 use sim_kit::principal::Principal;
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
 use sim_proto::v1::join_response::Message as Out;
 use tokio::sync::mpsc;
-use tonic::{Status, Streaming};
+use tonic::Streaming;
 use tracing::Instrument as _;
 
 use crate::bus::BusEvent;
-use crate::frames::{self, Frame};
+use crate::frames::{Frame, Pose};
 use crate::hub::Hub;
 use crate::outbox::Outbox;
 use crate::session::{Member, Session};
@@ -21,34 +22,34 @@ use crate::{Error, ops, validate};
 
 /// A participant that has joined.
 #[derive(Debug, Clone)]
-pub struct Joined {
+pub(crate) struct Joined {
     pub session: Arc<Session>,
     pub participant: pb::Participant,
     pub kind: pb::ParticipantKind,
     pub frame: Frame,
     /// The alignment giving `frame`, if any.
-    pub alignment: Option<String>,
-    /// The latest pose sent before the participant was aligned.
-    pub held_pose: Option<pb::PoseSample>,
+    pub alignment: Option<AlignmentName>,
+    /// The latest pose sent before the participant was aligned (in m_i).
+    pub held_pose: Option<Pose>,
 }
 
 impl Joined {
-    pub fn id(&self) -> &str {
+    pub(crate) fn id(&self) -> &str {
         &self.participant.participant_id
     }
 }
 
 /// See the module docs.
 #[derive(Debug)]
-pub struct Connection {
-    pub hub: Arc<Hub>,
-    pub principal: Principal,
-    pub outbox: Arc<Outbox>,
-    pub conn: u64,
-    pub joined: Option<Joined>,
+pub(crate) struct Connection {
+    hub: Arc<Hub>,
+    principal: Principal,
+    outbox: Arc<Outbox>,
+    conn: u64,
+    joined: Option<Joined>,
     /// Realignment requests from the session (superseded alignments).
-    realign_tx: mpsc::Sender<String>,
-    realign_rx: Option<mpsc::Receiver<String>>,
+    realign_tx: mpsc::Sender<AlignmentName>,
+    realign_rx: Option<mpsc::Receiver<AlignmentName>>,
     /// Annotation and robot operations, run in order by the connection's
     /// operation worker so that a map store round trip never holds back the
     /// participant's poses.
@@ -64,7 +65,7 @@ const OPS_QUEUE: usize = 64;
 const REALIGN_QUEUE: usize = 8;
 
 impl Connection {
-    pub fn new(hub: Arc<Hub>, principal: Principal, outbox: Arc<Outbox>) -> Self {
+    pub(crate) fn new(hub: Arc<Hub>, principal: Principal, outbox: Arc<Outbox>) -> Self {
         let conn = hub.conn_id();
         let (realign_tx, realign_rx) = mpsc::channel(REALIGN_QUEUE);
         Self { hub, principal, outbox, conn, joined: None, realign_tx, realign_rx: Some(realign_rx), ops_tx: None }
@@ -87,7 +88,7 @@ impl Connection {
                     };
                     if let Err(e) = res {
                         tracing::debug!(error = %e, "operation refused");
-                        outbox.error(e, &op_id);
+                        outbox.error(&e, &op_id);
                     }
                 }
             }
@@ -96,7 +97,7 @@ impl Connection {
     }
 
     /// Serves the stream until the client ends it, it is refused or replaced.
-    pub async fn run(mut self, mut inbound: Streaming<pb::JoinRequest>) {
+    pub(crate) async fn run(mut self, mut inbound: Streaming<pb::JoinRequest>) {
         let span = tracing::info_span!("session.connection.run", conn = self.conn, subject = %self.principal.subject);
         let mut realign_rx = self.realign_rx.take().unwrap_or_else(|| mpsc::channel(1).1);
         async {
@@ -106,17 +107,17 @@ impl Connection {
                     msg = inbound.message() => msg,
                     Some(name) = realign_rx.recv() => {
                         // The alignment this participant used was superseded.
-                        if let Err(e) = self.realign(&name).await {
+                        if let Err(e) = self.realign(name.clone()).await {
                             tracing::warn!(error = %e, alignment = %name, "could not move to the superseding alignment");
-                            self.outbox.error(e, "");
+                            self.outbox.error(&e, "");
                         }
                         continue;
                     }
                 };
                 match msg {
                     Ok(Some(req)) => {
-                        if let Err(status) = self.handle(req).await {
-                            self.outbox.close(Some(status));
+                        if let Err(e) = self.handle(req).await {
+                            self.outbox.close(Some(e));
                         }
                     }
                     Ok(None) => break,
@@ -137,69 +138,68 @@ impl Connection {
         .await
     }
 
-    /// One message; `Err` ends the stream with that status.
-    async fn handle(&mut self, req: pb::JoinRequest) -> Result<(), Status> {
+    /// One message; `Err` ends the stream with that error.
+    async fn handle(&mut self, req: pb::JoinRequest) -> Result<(), Error> {
         let Some(msg) = req.message else {
-            self.outbox.error(Error::invalid("JoinRequest: no message set"), "");
+            self.outbox.error(&Error::invalid("JoinRequest: no message set"), "");
             return Ok(());
         };
         if let In::Hello(h) = msg {
             return self.hello(h).await;
         }
-        if self.joined.is_none() {
-            self.outbox.error(Error::invalid("the first message of a session stream must be hello"), "");
+        let Some(site) = self.joined.as_ref().map(|j| j.session.info.inspection.site().to_string()) else {
+            self.outbox.error(&Error::invalid("the first message of a session stream must be hello"), "");
             return Ok(());
-        }
-        let (op_id, res) = match msg {
+        };
+        let res = match msg {
             In::Hello(_) => return Ok(()),
-            In::Pose(p) => (String::new(), self.pose(p).await),
-            In::Alignment(name) => (String::new(), self.realign(&name).await),
+            In::Pose(p) => self.pose(p).await,
+            In::Alignment(name) => match validate::alignment_name("alignment", &name, &site) {
+                Ok(name) => self.realign(name).await,
+                Err(e) => Err(e),
+            },
             other => return self.operation(other).await,
         };
         if let Err(e) = res {
             tracing::debug!(error = %e, "message refused");
-            self.outbox.error(e, &op_id);
+            self.outbox.error(&e, "");
         }
         Ok(())
     }
 
     /// Hands an annotation or robot message, with the participant as it is
     /// now (its frame), to the operation worker.
-    async fn operation(&self, msg: In) -> Result<(), Status> {
+    async fn operation(&self, msg: In) -> Result<(), Error> {
         let (Some(j), Some(tx)) = (self.joined.as_ref(), self.ops_tx.as_ref()) else { return Ok(()) };
-        if tx.send((msg, j.clone())).await.is_err() {
-            return Err(Status::internal("the operation worker stopped"));
-        }
-        Ok(())
+        tx.send((msg, j.clone())).await.map_err(|_| Error::WorkerStopped)
     }
 
-    async fn hello(&mut self, h: pb::Hello) -> Result<(), Status> {
+    async fn hello(&mut self, h: pb::Hello) -> Result<(), Error> {
         if self.joined.is_some() {
-            self.outbox
-                .error(Error::FailedPrecondition("already joined: hello may be sent only once per stream".into()), "");
+            self.outbox.error(&Error::AlreadyJoined, "");
             return Ok(());
         }
-        let h = match validate::hello(&h) {
+        let h = match validate::hello(h) {
             Ok(h) => h,
             Err(e) => {
-                self.outbox.error(e, "");
+                self.outbox.error(&e, "");
                 return Ok(());
             }
         };
         // Refusing the site ends the stream.
-        self.principal.require_site(&h.site)?;
+        self.principal.require_site(h.inspection.site())?;
         let span = tracing::info_span!("session.connection.join", inspection = %h.inspection, device = %h.device_id);
         match self.join(h).instrument(span).await {
             Ok(j) => self.joined = Some(j),
-            Err(e) => self.outbox.error(e, ""),
+            Err(e) => self.outbox.error(&e, ""),
         }
         Ok(())
     }
 
     async fn join(&self, h: validate::Hello) -> Result<Joined, Error> {
         let store = &self.hub.store;
-        let session = self.hub.open(&h.site, &h.inspection_id, &h.inspection, &self.principal).await?;
-        let frame = self.resolve_frame(&session, &h.local_frame, h.alignment.as_deref()).await?;
+        let session = self.hub.open(&h.inspection, &self.principal).await?;
+        let frame = self.resolve_frame(&session, &h.local_frame, h.alignment.as_ref()).await?;
         let listed_at = session.last_seq();
         let fresh = store.list_annotations(&self.principal, &h.inspection).await?;
         let participant = pb::Participant {
@@ -208,7 +208,7 @@ impl Connection {
             device_id: h.device_id.clone(),
             display_name: h.display_name.clone(),
             principal: self.principal.subject.clone(),
-            aligned: frame.aligned(),
+            aligned: frame.is_aligned(),
         };
         let member = Member {
             conn: self.conn,
@@ -220,13 +220,12 @@ impl Connection {
             outbox: self.outbox.clone(),
         };
         let resumed = session.attach(member, h.resume_after_seq, fresh, listed_at)?;
-        tracing::info!(resumed, aligned = frame.aligned(), "participant joined");
-        let joined =
-            Joined { session, participant, kind: h.kind, frame, alignment: h.alignment.clone(), held_pose: None };
+        tracing::info!(resumed, aligned = frame.is_aligned(), "participant joined");
+        let joined = Joined { session, participant, kind: h.kind, frame, alignment: h.alignment, held_pose: None };
         let ev = BusEvent::new(joined.id(), "", Out::ParticipantJoined(joined.participant.clone()));
         if let Err(e) = joined.session.topic()?.publish(ev).await {
             // Joined locally; the others learn of it with the next event.
-            self.outbox.error(e, "");
+            self.outbox.error(&e, "");
         }
         Ok(joined)
     }
@@ -234,64 +233,83 @@ impl Connection {
     /// The participant's frame: from its alignment, or the identity when its
     /// local frame *is* the reference frame (a VR user or a robot working in
     /// m_r), else unaligned.
-    async fn resolve_frame(&self, session: &Session, local: &str, alignment: Option<&str>) -> Result<Frame, Error> {
+    async fn resolve_frame(
+        &self,
+        session: &Session,
+        local: &str,
+        alignment: Option<&AlignmentName>,
+    ) -> Result<Frame, Error> {
         let Some(name) = alignment else {
-            let identity = session.info.reference_frame.get().is_some_and(|rf| rf == local);
-            return Ok(Frame { local: local.to_string(), to_ref: identity.then(nalgebra::Isometry3::identity) });
+            let reference = session.info.reference_frame.get().is_some_and(|rf| rf == local);
+            return Ok(if reference { Frame::reference(local) } else { Frame::unaligned(local) });
         };
         let a = self.hub.store.get_alignment(&self.principal, name).await?;
+        // T_{m_i}^{m_r}
         let t = convert::rigid("alignment.transform", a.transform.as_ref())
-            .map_err(|e| Error::FailedPrecondition(format!("alignment {name} is unusable: {e}")))?;
-        if !session.info.map.is_empty() && !a.map.is_empty() && a.map != session.info.map {
-            return Err(Error::FailedPrecondition(format!(
-                "alignment {name} is to map {}, the inspection uses {}",
-                a.map, session.info.map
-            )));
+            .map_err(|e| Error::Unusable { resource: format!("alignment {name}"), reason: e.to_string() })?;
+        if let Some(map) = &session.info.map
+            && !a.map.is_empty()
+            && a.map != map.to_string()
+        {
+            return Err(Error::AlignmentOtherMap {
+                alignment: name.clone(),
+                map: a.map,
+                inspection_map: map.to_string(),
+            });
         }
         if t.from_frame != local {
-            return Err(Error::invalid(format!(
-                "alignment {name} maps from frame {:?}, not the participant's local frame {local:?}",
-                t.from_frame
-            )));
+            return Err(Error::AlignmentOtherSource {
+                alignment: name.clone(),
+                from: t.from_frame,
+                local: local.to_string(),
+            });
         }
         let rf = session.info.reference_frame.get_or_init(|| t.to_frame.clone());
         if t.to_frame != *rf {
-            return Err(Error::FailedPrecondition(format!(
-                "alignment {name} maps into {:?}, the session's reference frame is {rf:?}",
-                t.to_frame
-            )));
+            return Err(Error::AlignmentOtherTarget {
+                alignment: name.clone(),
+                into: t.to_frame,
+                reference: rf.clone(),
+            });
         }
-        Ok(Frame { local: local.to_string(), to_ref: Some(t.iso) })
+        Ok(Frame::aligned(t))
     }
 
     async fn pose(&mut self, p: pb::PoseSample) -> Result<(), Error> {
         let Some(j) = self.joined.as_mut() else { return Ok(()) };
-        validate::pose(&p, &j.frame.local)?;
-        let Some(iso) = j.frame.to_ref else {
-            j.held_pose = Some(p);
+        let pose = validate::pose(&p, j.frame.local())?;
+        if !j.frame.is_aligned() {
+            j.held_pose = Some(pose);
             return Ok(());
-        };
-        let pose = frames::pose(&p, &iso, j.session.ref_frame())?;
+        }
+        self.publish_pose(pose).await
+    }
+
+    /// X^{m_r} = T_{m_i}^{m_r} X^{m_i}, to everyone (an unaligned sender's pose is dropped).
+    async fn publish_pose(&self, pose: Pose) -> Result<(), Error> {
+        let Some(j) = self.joined.as_ref() else { return Ok(()) };
+        let Some(to_ref) = j.frame.local_to_ref() else { return Ok(()) };
+        let pose = pose.moved(to_ref)?.into_pb();
         let pp = pb::ParticipantPose { participant_id: j.id().to_string(), pose: Some(pose) };
         j.session.topic()?.publish_pose(pp).await
     }
 
-    async fn realign(&mut self, name: &str) -> Result<(), Error> {
+    async fn realign(&mut self, name: AlignmentName) -> Result<(), Error> {
         let Some(j) = self.joined.as_ref() else { return Ok(()) };
-        let name = validate::alignment_name("alignment", name, &j.session.info.site)?;
         let session = j.session.clone();
-        let frame = self.resolve_frame(&session, &j.frame.local.clone(), Some(&name)).await?;
+        let local = j.frame.local().to_string();
+        let frame = self.resolve_frame(&session, &local, Some(&name)).await?;
         session.realign(j.id(), self.conn, frame.clone(), &name);
         let Some(j) = self.joined.as_mut() else { return Ok(()) };
         j.frame = frame;
-        j.alignment = Some(name.clone());
+        j.alignment = Some(name);
         j.participant.aligned = true;
         let id = j.id().to_string();
         let held = j.held_pose.take();
         let changed = Out::AlignmentChanged(pb::AlignmentChanged { participant_id: id.clone(), aligned: true });
         session.topic()?.publish(BusEvent::new(&id, "", changed)).await?;
         if let Some(p) = held {
-            self.pose(p).await?;
+            self.publish_pose(p).await?;
         }
         Ok(())
     }

@@ -1,52 +1,144 @@
-//! Frame conversion (thesis §5.4): every spatial value a participant sends is
-//! in its local frame m_i; the session holds it in the reference map frame m_r
-//! (X^{m_r} = T_{m_i}^{m_r} X^{m_i}) and hands it to participant j in m_j
-//! (X^{m_j} = (T_{m_j}^{m_r})^{-1} X^{m_r}).
+//! Frame conversion (thesis §5.4) with the one untyped transform,
+//! [`NamedTransform`]: every spatial value a participant sends is in its local
+//! frame m_i; the session holds it in the reference map frame m_r,
+//! X^{m_r} = T_{m_i}^{m_r} X^{m_i}, and hands it to participant j in m_j,
+//! X^{m_j} = (T_{m_j}^{m_r})^{-1} X^{m_r}.
+//!
+//! Transforms (poses, robot targets, panorama poses) are moved by
+//! [`NamedTransform::compose`], which checks the frame names: a transform
+//! applied in the wrong direction fails instead of placing a value wrongly.
+//! Points carry no frame name; a boundary's or box's frame is renamed.
 //!
 //! Inputs here are already validated ([`crate::validate`]); values read back
-//! from the map store are re-validated and skipped when malformed.
+//! from the map store are re-validated and skipped when malformed. The frames
+//! of a session are only known at run time (they come from stored
+//! alignments), so there is no compile-time `Transform<A, B>` here.
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use sim_geometry::{FrameMismatch, NamedTransform};
 use sim_kit::convert::{self, ConvertError};
 use sim_proto::v1 as pb;
 
-/// A participant's local frame and, once aligned, T_{m_i}^{m_r}.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
-    /// Name of m_i.
-    pub local: String,
-    /// T_{m_i}^{m_r}: local frame -> reference frame; `None` while unaligned.
-    pub to_ref: Option<Isometry3<f64>>,
+/// A participant's local frame m_i and, once aligned, T_{m_i}^{m_r} with its
+/// inverse (computed once, not per value).
+#[derive(Debug, Clone)]
+pub(crate) struct Frame {
+    local: String,
+    aligned: Option<Aligned>,
+}
+
+#[derive(Debug, Clone)]
+struct Aligned {
+    /// T_{m_i}^{m_r}: from m_i into m_r.
+    to_ref: NamedTransform,
+    /// T_{m_r}^{m_i} = (T_{m_i}^{m_r})^{-1}.
+    from_ref: NamedTransform,
+}
+
+/// Two frames are the same when their local frame and alignment are (the
+/// inverse follows from them).
+impl PartialEq for Frame {
+    fn eq(&self, other: &Self) -> bool {
+        self.local == other.local && self.local_to_ref() == other.local_to_ref()
+    }
 }
 
 impl Frame {
-    pub fn aligned(&self) -> bool {
-        self.to_ref.is_some()
+    /// A participant whose place in m_r is not known yet.
+    pub(crate) fn unaligned(local: &str) -> Self {
+        Self { local: local.to_string(), aligned: None }
+    }
+
+    /// A participant aligned by `to_ref` = T_{m_i}^{m_r} (its `from_frame` is m_i).
+    pub(crate) fn aligned(to_ref: NamedTransform) -> Self {
+        let from_ref = to_ref.inverse();
+        Self { local: to_ref.from_frame.clone(), aligned: Some(Aligned { to_ref, from_ref }) }
+    }
+
+    /// A participant working in the reference frame itself (a VR user, a
+    /// robot in m_r): the identity.
+    pub(crate) fn reference(frame: &str) -> Self {
+        let identity =
+            NamedTransform { from_frame: frame.to_string(), to_frame: frame.to_string(), iso: Isometry3::identity() };
+        Self::aligned(identity)
+    }
+
+    /// The name of m_i.
+    pub(crate) fn local(&self) -> &str {
+        &self.local
+    }
+
+    pub(crate) fn is_aligned(&self) -> bool {
+        self.aligned.is_some()
+    }
+
+    /// T_{m_i}^{m_r}, when aligned.
+    pub(crate) fn local_to_ref(&self) -> Option<&NamedTransform> {
+        self.aligned.as_ref().map(|a| &a.to_ref)
     }
 
     /// T_{m_r}^{m_i}, when aligned.
-    pub fn from_ref(&self) -> Option<Isometry3<f64>> {
-        self.to_ref.map(|t| t.inverse())
+    pub(crate) fn ref_to_local(&self) -> Option<&NamedTransform> {
+        self.aligned.as_ref().map(|a| &a.from_ref)
     }
 }
 
-/// Applies `iso` to a transform whose target frame it maps out of, renaming the
-/// target frame to `to_frame` (the source frame, e.g. "head", is kept).
-pub fn rigid(t: &pb::RigidTransform, iso: &Isometry3<f64>, to_frame: &str) -> Result<pb::RigidTransform, ConvertError> {
-    let r = convert::rigid("pose", Some(t))?;
-    Ok(convert::rigid_to_pb(&r.from_frame, to_frame, &(iso * r.iso)))
+/// The message form of a transform, moving its frame names (no copy).
+pub(crate) fn into_pb(t: NamedTransform) -> pb::RigidTransform {
+    let NamedTransform { from_frame, to_frame, iso } = t;
+    pb::RigidTransform { from_frame, to_frame, ..convert::rigid_to_pb("", "", &iso) }
 }
 
-/// Converts every part of a pose sample.
-pub fn pose(p: &pb::PoseSample, iso: &Isometry3<f64>, to_frame: &str) -> Result<pb::PoseSample, ConvertError> {
-    let map = |t: &Option<pb::RigidTransform>| t.as_ref().map(|t| rigid(t, iso, to_frame)).transpose();
-    Ok(pb::PoseSample {
-        head: map(&p.head)?,
-        left_hand: map(&p.left_hand)?,
-        right_hand: map(&p.right_hand)?,
-        base: map(&p.base)?,
-        capture_time: p.capture_time,
-    })
+/// A transform of a message moved by `t`: X' = t X; `None` if it is
+/// malformed or its `to_frame` is not `t.from_frame`.
+pub(crate) fn rigid(x: &pb::RigidTransform, t: &NamedTransform) -> Option<pb::RigidTransform> {
+    let x = convert::rigid("transform", Some(x)).ok()?;
+    Some(into_pb(t.compose(&x).ok()?))
+}
+
+/// The parts of a pose sample in the order of [`pb::PoseSample`].
+const PARTS: [&str; 4] = ["pose.head", "pose.left_hand", "pose.right_hand", "pose.base"];
+
+/// A pose sample with validated parts T_{part}^{frame} (head, hands, base).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Pose {
+    parts: [Option<NamedTransform>; 4],
+    capture_time: Option<prost_types::Timestamp>,
+}
+
+impl Pose {
+    /// Validates every part that is set (none set is an empty pose).
+    pub(crate) fn parse(p: &pb::PoseSample) -> Result<Pose, ConvertError> {
+        let mut parts: [Option<NamedTransform>; 4] = Default::default();
+        for ((out, t), field) in parts.iter_mut().zip([&p.head, &p.left_hand, &p.right_hand, &p.base]).zip(PARTS) {
+            if let Some(t) = t {
+                *out = Some(convert::rigid(field, Some(t))?);
+            }
+        }
+        Ok(Pose { parts, capture_time: p.capture_time })
+    }
+
+    /// The parts that are set, with their field names.
+    pub(crate) fn parts(&self) -> impl Iterator<Item = (&'static str, &NamedTransform)> {
+        PARTS.into_iter().zip(&self.parts).filter_map(|(f, t)| t.as_ref().map(|t| (f, t)))
+    }
+
+    /// Every part moved by `t` (T_{from}^{to}): T_{part}^{to} = T_{from}^{to} T_{part}^{from}.
+    pub(crate) fn moved(&self, t: &NamedTransform) -> Result<Pose, FrameMismatch> {
+        let mut parts: [Option<NamedTransform>; 4] = Default::default();
+        for (out, part) in parts.iter_mut().zip(&self.parts) {
+            if let Some(part) = part {
+                *out = Some(t.compose(part)?);
+            }
+        }
+        Ok(Pose { parts, capture_time: self.capture_time })
+    }
+
+    /// The message form.
+    pub(crate) fn into_pb(self) -> pb::PoseSample {
+        let [head, left_hand, right_hand, base] = self.parts.map(|t| t.map(into_pb));
+        pb::PoseSample { head, left_hand, right_hand, base, capture_time: self.capture_time }
+    }
 }
 
 fn point(v: &pb::Vector3, iso: &Isometry3<f64>) -> pb::Vector3 {
@@ -81,10 +173,11 @@ fn aabb(b: &pb::Box3, iso: &Isometry3<f64>, frame: &str) -> pb::Box3 {
     }
 }
 
-/// Converts an annotation's geometry (boundary points, point, box corners) and
-/// names `frame` as its frame. Non-spatial fields are kept.
-pub fn annotation(a: &pb::Annotation, iso: &Isometry3<f64>, frame: &str) -> pb::Annotation {
+/// An annotation's geometry (boundary points, point, box corners) moved by
+/// `t`, its frame named `t.to_frame`. Non-spatial fields are kept.
+pub(crate) fn annotation(a: &pb::Annotation, t: &NamedTransform) -> pb::Annotation {
     use pb::annotation::Geometry;
+    let (iso, frame) = (&t.iso, t.to_frame.as_str());
     let geometry = a.geometry.as_ref().map(|g| match g {
         Geometry::Boundary(poly) => Geometry::Boundary(pb::Polygon3 {
             frame: frame.to_string(),
@@ -97,10 +190,11 @@ pub fn annotation(a: &pb::Annotation, iso: &Isometry3<f64>, frame: &str) -> pb::
     pb::Annotation { geometry, ..a.clone() }
 }
 
-/// Converts a panorama's pose T_pano^{m_r} into another frame.
-pub fn panorama(p: &pb::Panorama, iso: &Isometry3<f64>, frame: &str) -> Option<pb::Panorama> {
+/// A panorama's pose T_pano^{m_r} moved by `t` (from m_r); `None` if it is
+/// malformed or not in `t`'s source frame.
+pub(crate) fn panorama(p: &pb::Panorama, t: &NamedTransform) -> Option<pb::Panorama> {
     let pose = match &p.pose {
-        Some(t) => Some(rigid(t, iso, frame).ok()?),
+        Some(x) => Some(rigid(x, t)?),
         None => None,
     };
     Some(pb::Panorama { pose, ..p.clone() })
@@ -110,7 +204,7 @@ pub fn panorama(p: &pb::Panorama, iso: &Isometry3<f64>, frame: &str) -> Option<p
 /// robot. **Assumption: z is up in m_r** (ROS REP 103, as robot SLAM maps are):
 /// the result keeps x and y, sets z = 0 and keeps only the yaw about z, taken
 /// from the direction of the body x axis.
-pub fn planar(iso: &Isometry3<f64>) -> Isometry3<f64> {
+pub(crate) fn planar(iso: &Isometry3<f64>) -> Isometry3<f64> {
     let r = iso.rotation.to_rotation_matrix();
     let yaw = r[(1, 0)].atan2(r[(0, 0)]);
     let t = iso.translation.vector;
@@ -119,15 +213,80 @@ pub fn planar(iso: &Isometry3<f64>) -> Isometry3<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
     use nalgebra::UnitQuaternion;
 
+    use super::*;
+
+    fn named(from: &str, to: &str, iso: Isometry3<f64>) -> NamedTransform {
+        NamedTransform { from_frame: from.into(), to_frame: to.into(), iso }
+    }
+
+    /// T_{m_i}^{m_r}: 90° about z, then +1 m in x. T_{m_j}^{m_r}: 90° about x,
+    /// then +2 m in y. The rotations do not commute and the translations are
+    /// not along the axes, so any transform applied in the wrong direction or
+    /// order gives another value than the hand-computed one.
+    fn alignments() -> (Frame, Frame) {
+        let i = Isometry3::from_parts(
+            Vector3::new(1.0, 0.0, 0.0).into(),
+            UnitQuaternion::from_scaled_axis(Vector3::z() * FRAC_PI_2),
+        );
+        let j = Isometry3::from_parts(
+            Vector3::new(0.0, 2.0, 0.0).into(),
+            UnitQuaternion::from_scaled_axis(Vector3::x() * FRAC_PI_2),
+        );
+        (Frame::aligned(named("m_i", "m_r", i)), Frame::aligned(named("m_j", "m_r", j)))
+    }
+
+    fn close(a: &pb::Vector3, b: [f64; 3]) -> bool {
+        (a.x - b[0]).abs() < 1e-12 && (a.y - b[1]).abs() < 1e-12 && (a.z - b[2]).abs() < 1e-12
+    }
+
     #[test]
-    fn round_trip_through_reference_frame() {
-        let a = Isometry3::new(Vector3::new(1.0, -2.0, 0.5), Vector3::new(0.1, 0.2, 1.3));
-        let p = pb::Vector3 { x: 0.3, y: 0.4, z: 0.5 };
-        let back = point(&point(&p, &a), &a.inverse());
-        assert!((back.x - p.x).abs() < 1e-12 && (back.y - p.y).abs() < 1e-12 && (back.z - p.z).abs() < 1e-12);
+    fn a_point_from_m_i_reaches_m_j_where_the_hand_computation_puts_it() {
+        let (fi, fj) = alignments();
+        // X^{m_i} = (1, 2, 3). Rz(90°) (x, y, z) = (-y, x, z): (-2, 1, 3); + (1, 0, 0):
+        // X^{m_r} = (-1, 1, 3). X^{m_j} = Rx(90°)^T (X^{m_r} - (0, 2, 0)) with
+        // Rx(90°)^T (x, y, z) = (x, z, -y): (-1, -1, 3) -> (-1, 3, 1).
+        let a = pb::Annotation {
+            geometry: Some(pb::annotation::Geometry::Point(pb::Vector3 { x: 1.0, y: 2.0, z: 3.0 })),
+            ..Default::default()
+        };
+        let in_ref = annotation(&a, fi.local_to_ref().expect("aligned"));
+        let in_j = annotation(&in_ref, fj.ref_to_local().expect("aligned"));
+        let p = |a: &pb::Annotation| match &a.geometry {
+            Some(pb::annotation::Geometry::Point(p)) => *p,
+            other => panic!("not a point: {other:?}"),
+        };
+        assert!(close(&p(&in_ref), [-1.0, 1.0, 3.0]), "{:?}", p(&in_ref));
+        assert!(close(&p(&in_j), [-1.0, 3.0, 1.0]), "{:?}", p(&in_j));
+    }
+
+    #[test]
+    fn a_pose_from_m_i_reaches_m_j_where_the_hand_computation_puts_it() {
+        let (fi, fj) = alignments();
+        let head = pb::PoseSample {
+            head: Some(convert::rigid_to_pb("head", "m_i", &Isometry3::translation(1.0, 2.0, 3.0))),
+            ..Default::default()
+        };
+        let pose = Pose::parse(&head).expect("valid");
+        let in_ref = pose.moved(fi.local_to_ref().expect("aligned")).expect("m_i -> m_r");
+        let in_j = in_ref.moved(fj.ref_to_local().expect("aligned")).expect("m_r -> m_j").into_pb();
+        let h = in_j.head.expect("head");
+        assert_eq!((h.from_frame.as_str(), h.to_frame.as_str()), ("head", "m_j"));
+        // The head's origin goes where the point above goes; its x axis turns
+        // to +y in m_r (Rz) and to -z in m_j (Rx^T); its y axis to -x in m_r
+        // and stays -x in m_j.
+        assert!(close(h.translation.as_ref().expect("t"), [-1.0, 3.0, 1.0]), "{h:?}");
+        let iso = convert::rigid("h", Some(&h)).expect("valid").iso;
+        let x = iso.rotation * Vector3::x();
+        let y = iso.rotation * Vector3::y();
+        assert!((x - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12, "{x:?}");
+        assert!((y - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-12, "{y:?}");
+        // Applying a transform the wrong way round is a frame error, not a value.
+        assert!(pose.moved(fi.ref_to_local().expect("aligned")).is_err());
+        assert!(in_ref.moved(fj.local_to_ref().expect("aligned")).is_err());
     }
 
     #[test]
@@ -145,7 +304,7 @@ mod tests {
 
     #[test]
     fn box_encloses_rotated_corners() {
-        let iso = Isometry3::new(Vector3::zeros(), Vector3::z() * std::f64::consts::FRAC_PI_2);
+        let iso = Isometry3::new(Vector3::zeros(), Vector3::z() * FRAC_PI_2);
         let b = pb::Box3 {
             frame: "m_i".into(),
             min: Some(pb::Vector3 { x: 0.0, y: 0.0, z: 0.0 }),

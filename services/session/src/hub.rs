@@ -6,6 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
+use sim_kit::names::{InspectionName, MapName};
 use sim_kit::principal::Principal;
 use tokio::sync::OnceCell;
 use tracing::Instrument as _;
@@ -18,7 +19,7 @@ use crate::store::MapStore;
 
 /// Limits of the hub.
 #[derive(Debug, Clone)]
-pub struct Limits {
+pub(crate) struct Limits {
     pub replay_log: usize,
     pub outbox_events: usize,
     /// Minimum time between two pose batches to one participant.
@@ -30,7 +31,7 @@ type Cell = Arc<OnceCell<Arc<Session>>>;
 
 /// See the module docs.
 #[derive(Debug)]
-pub struct Hub {
+pub(crate) struct Hub {
     pub store: MapStore,
     pub limits: Limits,
     pub stats: Arc<Stats>,
@@ -40,7 +41,7 @@ pub struct Hub {
 }
 
 impl Hub {
-    pub fn new(store: MapStore, bus: Arc<dyn Bus>, limits: Limits) -> Arc<Self> {
+    pub(crate) fn new(store: MapStore, bus: Arc<dyn Bus>, limits: Limits) -> Arc<Self> {
         Arc::new(Self {
             store,
             limits,
@@ -52,12 +53,12 @@ impl Hub {
     }
 
     /// The bus the sessions are on.
-    pub fn bus(&self) -> &Arc<dyn Bus> {
+    pub(crate) fn bus(&self) -> &Arc<dyn Bus> {
         &self.bus
     }
 
     /// A new connection id.
-    pub fn conn_id(&self) -> u64 {
+    pub(crate) fn conn_id(&self) -> u64 {
         self.next_conn.fetch_add(1, Ordering::Relaxed)
     }
 
@@ -66,35 +67,36 @@ impl Hub {
         map.entry(key.to_string()).or_default().clone()
     }
 
-    /// The session of `inspection` (`sites/{site}/inspections/{id}`), opened
-    /// with `principal`'s rights on first use.
-    pub async fn open(
-        &self,
-        site: &str,
-        inspection_id: &str,
-        inspection: &str,
-        principal: &Principal,
-    ) -> Result<Arc<Session>, Error> {
-        let key = format!("{site}.{inspection_id}");
+    /// The session of `inspection`, opened with `principal`'s rights on first use.
+    pub(crate) async fn open(&self, inspection: &InspectionName, principal: &Principal) -> Result<Arc<Session>, Error> {
+        let key = Info::key(inspection);
         let cell = self.cell(&key);
         let span = tracing::info_span!("session.hub.open", key = %key);
         let session = cell
             .get_or_try_init(|| async {
                 let insp = self.store.get_inspection(principal, inspection).await?;
+                let map = if insp.map.is_empty() {
+                    None
+                } else {
+                    let map = MapName::parse("inspection.map", &insp.map).map_err(|e| Error::Unusable {
+                        resource: format!("inspection {inspection}"),
+                        reason: e.to_string(),
+                    })?;
+                    Some(map)
+                };
                 let mut info = Info {
                     key: key.clone(),
-                    site: site.to_string(),
-                    inspection: inspection.to_string(),
-                    map: insp.map.clone(),
+                    inspection: inspection.clone(),
+                    map,
                     reference_frame: OnceLock::new(),
                     panoramas: Vec::new(),
                 };
-                if !insp.map.is_empty() {
-                    let map = self.store.get_map(principal, &insp.map).await?;
+                if let Some(name) = &info.map {
+                    let map = self.store.get_map(principal, name).await?;
                     if !map.frame.is_empty() {
                         let _ = info.reference_frame.set(map.frame);
                     }
-                    info.panoramas = self.store.list_panoramas(principal, &insp.map).await?;
+                    info.panoramas = self.store.list_panoramas(principal, name).await?;
                 }
                 let session = Arc::new(Session::new(info, self.limits.replay_log));
                 let sink: Arc<dyn Sink> = session.clone();
@@ -110,7 +112,7 @@ impl Hub {
 
     /// Called when a member left: drops the session after the idle period if
     /// nobody joined again meanwhile.
-    pub fn release(self: &Arc<Self>, session: &Arc<Session>) {
+    pub(crate) fn release(self: &Arc<Self>, session: &Arc<Session>) {
         if !session.is_empty() {
             return;
         }

@@ -10,21 +10,22 @@
 //! - [`bus`]: fan-out between replicas: [`bus::InProcessBus`] or [`nats::NatsBus`].
 //! - [`notify`]: `NotifySiteChange`: panoramas and superseded alignments to live sessions.
 //! - [`frames`]: the frame conversions; [`validate`]: message validation.
+//! - [`store`]: the map store calls, on `sim_client`.
 
 pub mod bus;
-pub mod connection;
+mod connection;
 pub mod env;
-pub mod error;
-pub mod frames;
-pub mod hub;
+mod error;
+mod frames;
+mod hub;
 pub mod nats;
-pub mod notify;
-pub mod ops;
-pub mod outbox;
-pub mod service;
-pub mod session;
-pub mod store;
-pub mod validate;
+mod notify;
+mod ops;
+mod outbox;
+mod service;
+mod session;
+mod store;
+mod validate;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -109,7 +110,8 @@ pub async fn build_parts(config: &Config, verifier: Verifier) -> Result<Built, E
 /// between servers to run several replicas in one process).
 pub fn build_with_bus(config: &Config, verifier: Verifier, bus: Arc<dyn bus::Bus>) -> Result<Built, Error> {
     let max = config.server.max_message_bytes;
-    let store = store::MapStore::connect_lazy(&config.map_store_url, verifier.clone(), max)?;
+    let secret = sim_client::Secret::new(verifier.secret());
+    let store = store::MapStore::new(sim_client::MapStoreClient::connect_lazy(&config.map_store_url, secret, max)?);
     let limits = hub::Limits {
         replay_log: config.replay_log.max(1),
         outbox_events: config.outbox_events.max(2),

@@ -6,64 +6,58 @@
 //! store with the caller's rights, so a caller can make sessions re-announce
 //! what is stored, never inject content.
 
-use sim_kit::names;
+use sim_kit::names::{InspectionName, MapName, PanoramaName};
 use sim_kit::principal::Principal;
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_response::Message;
 
 use crate::bus::BusEvent;
 use crate::hub::Hub;
+use crate::session::Info;
+use crate::validate::SiteChange;
 use crate::{Error, validate};
-
-/// Most names in one request.
-pub const MAX_NAMES: usize = 256;
 
 /// Publishes the change to every live session of the site; returns how many
 /// sessions it reached.
-pub async fn site_change(hub: &Hub, principal: &Principal, req: pb::NotifySiteChangeRequest) -> Result<i32, Error> {
-    let site = names::parse("site", &req.site, &["sites"], false)?[0].to_string();
-    principal.require_site(&site).map_err(|s| Error::PermissionDenied(s.message().to_string()))?;
-    if req.panoramas.len() + req.superseded_alignments.len() > MAX_NAMES {
-        return Err(Error::invalid(format!("at most {MAX_NAMES} panoramas and superseded alignments per request")));
+pub(crate) async fn site_change(
+    hub: &Hub,
+    principal: &Principal,
+    req: &pb::NotifySiteChangeRequest,
+) -> Result<i32, Error> {
+    let SiteChange { site, panoramas: names, superseded } = validate::site_change(req)?;
+    principal.require_site(site.site())?;
+    let mut panoramas: Vec<(PanoramaName, pb::Panorama)> = Vec::with_capacity(names.len());
+    for name in names {
+        let p = hub.store.get_panorama(principal, &name).await?;
+        panoramas.push((name, p));
     }
-    let mut panoramas = Vec::with_capacity(req.panoramas.len());
-    for name in &req.panoramas {
-        let ids = names::parse("panoramas", name, &["sites", "maps", "panoramas"], false)?;
-        if ids[0] != site {
-            return Err(Error::invalid(format!("panoramas: {name:?} is not of site {site:?}")));
-        }
-        panoramas.push(hub.store.get_panorama(principal, name).await?);
-    }
-    for s in &req.superseded_alignments {
-        validate::alignment_name("superseded_alignments.old_alignment", &s.old_alignment, &site)?;
-        validate::alignment_name("superseded_alignments.new_alignment", &s.new_alignment, &site)?;
+    for s in &superseded {
         // The new alignment must exist; participants fetch it when they move.
-        hub.store.get_alignment(principal, &s.new_alignment).await?;
+        hub.store.get_alignment(principal, &s.new).await?;
     }
-    if panoramas.is_empty() && req.superseded_alignments.is_empty() {
+    if panoramas.is_empty() && superseded.is_empty() {
         return Ok(0);
     }
-    let inspections = hub.store.list_open_inspections(principal, &req.site).await?;
+    let inspections = hub.store.list_open_inspections(principal, &site).await?;
     let mut reached = 0;
     for insp in inspections {
-        let Ok(ids) = names::parse("inspection", &insp.name, &["sites", "inspections"], false) else { continue };
-        let key = format!("{site}.{}", ids[1]);
+        let Ok(name) = InspectionName::parse("inspection", &insp.name) else { continue };
+        let map = (!insp.map.is_empty()).then(|| MapName::parse("inspection.map", &insp.map).ok()).flatten();
         let mut events: Vec<Message> = panoramas
             .iter()
-            .filter(|p| !insp.map.is_empty() && p.name.starts_with(&format!("{}/", insp.map)))
-            .cloned()
-            .map(Message::PanoramaAdded)
+            .filter(|(n, _)| map.as_ref() == Some(&n.map_name()))
+            .map(|(_, p)| Message::PanoramaAdded(p.clone()))
             .collect();
-        events.extend(req.superseded_alignments.iter().cloned().map(Message::AlignmentSuperseded));
+        events.extend(superseded.iter().map(|s| Message::AlignmentSuperseded(s.to_pb())));
         let mut live = false;
         for msg in events {
-            match hub.bus().publish_if_live(&key, BusEvent::new(&principal.subject, "", msg)).await? {
+            match hub.bus().publish_if_live(&Info::key(&name), BusEvent::new(&principal.subject, "", msg)).await? {
                 Some(_) => live = true,
                 None => break,
             }
         }
         reached += i32::from(live);
     }
-    tracing::info!(site = %site, panoramas = panoramas.len(), superseded = req.superseded_alignments.len(), sessions = reached, "site change published");
+    tracing::info!(site = %site, panoramas = panoramas.len(), superseded = superseded.len(), sessions = reached, "site change published");
     Ok(reached)
 }

@@ -1,12 +1,11 @@
 //! Annotation operations (stored through the map store, announced only after
 //! the store acknowledged them) and robot control (thesis §4.5).
 
-use sim_kit::convert;
-use sim_kit::names;
+use sim_kit::names::AnnotationName;
 use sim_kit::principal::Principal;
+use sim_kit::service_error::ServiceError as _;
 use sim_proto::v1 as pb;
 use sim_proto::v1::annotation_event::Event;
-use sim_proto::v1::annotation_operation::Operation;
 use sim_proto::v1::join_response::Message as Out;
 use tonic::Code;
 
@@ -15,19 +14,24 @@ use crate::connection::Joined;
 use crate::frames;
 use crate::hub::Hub;
 use crate::outbox::Outbox;
-use crate::{Error, validate};
+use crate::validate::{self, AnnotationOp};
+use crate::{Error, frames::into_pb};
 
 /// What an operation needs of its connection.
 #[derive(Debug)]
-pub struct Ctx<'a> {
+pub(crate) struct Ctx<'a> {
     pub hub: &'a Hub,
     pub principal: &'a Principal,
     pub outbox: &'a Outbox,
 }
 
 impl Ctx<'_> {
-    /// ABORTED with the stored version, read back from the store.
-    async fn conflict(&self, name: &str) -> Error {
+    /// A version conflict on `name`: ABORTED with the stored version, from the
+    /// store's answer or else read back from the store.
+    async fn conflict(&self, name: &AnnotationName, e: Error) -> Error {
+        if let Some(current_version) = e.details().current_version {
+            return Error::Conflict { name: name.to_string(), current_version };
+        }
         match self.hub.store.get_annotation(self.principal, name).await {
             Ok(a) => Error::Conflict { name: name.to_string(), current_version: a.version },
             Err(e) => e,
@@ -35,40 +39,30 @@ impl Ctx<'_> {
     }
 }
 
-fn is(e: &Error, code: Code) -> bool {
-    matches!(e, Error::Store(s) if s.code() == code)
-}
-
 /// Creates, updates or deletes an annotation sent in the sender's frame.
 #[tracing::instrument(name = "session.annotation.op", skip_all, fields(op = %op.operation_id, participant = %j.id()))]
-pub async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -> Result<(), Error> {
+pub(crate) async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -> Result<(), Error> {
     validate::free_id("annotation.operation_id", &op.operation_id)?;
-    let to_ref = j
-        .frame
-        .to_ref
-        .ok_or_else(|| Error::FailedPrecondition("annotations need an alignment: send one first".into()))?;
-    let from_ref = to_ref.inverse();
-    let (session, local, rf) = (&j.session, j.frame.local.as_str(), j.session.ref_frame());
+    let (Some(to_ref), Some(from_ref)) = (j.frame.local_to_ref(), j.frame.ref_to_local()) else {
+        return Err(Error::NotAligned { what: "annotations" });
+    };
+    let session = &j.session;
     let inspection = &session.info.inspection;
+    let validated = validate::annotation_op(op.operation, j.frame.local(), inspection)?;
     let store = &cx.hub.store;
-    let op_id = op.operation_id.clone();
+    let op_id = op.operation_id;
+    // The acknowledgement is in the sender's frame: (T_{m_i}^{m_r})^{-1} X^{m_r}.
     let ack = |a: &pb::Annotation| {
-        let annotation = Some(frames::annotation(a, &from_ref, local));
+        let annotation = Some(frames::annotation(a, from_ref));
         cx.outbox.reply(Out::AnnotationAck(pb::AnnotationAck { operation_id: op_id.clone(), annotation }));
     };
     let announce = |e: Event| {
         let msg = Out::Annotation(pb::AnnotationEvent { event: Some(e) });
         session.topic().map(|t| t.publish(BusEvent::new(j.id(), "", msg)))
     };
-    match op.operation {
-        None => Err(Error::invalid("annotation: one of create, update, delete is required")),
-        Some(Operation::Create(c)) => {
-            let a = c.annotation.ok_or_else(|| Error::invalid("annotation.create.annotation: missing"))?;
-            validate::geometry(&a, local)?;
-            if !c.annotation_id.is_empty() {
-                names::check_id("annotation.create.annotation_id", &c.annotation_id)?;
-            }
-            // Output-only fields are the store's.
+    match validated {
+        AnnotationOp::Create { annotation, annotation_id } => {
+            // Stored in m_r (X^{m_r} = T_{m_i}^{m_r} X^{m_i}); output-only fields are the store's.
             let a = pb::Annotation {
                 name: String::new(),
                 author: String::new(),
@@ -76,13 +70,13 @@ pub async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -
                 update_time: None,
                 version: 0,
                 structure: String::new(),
-                ..frames::annotation(&a, &to_ref, rf)
+                ..frames::annotation(&annotation, to_ref)
             };
             let req = pb::CreateAnnotationRequest {
-                parent: inspection.clone(),
+                parent: inspection.to_string(),
                 annotation: Some(a),
-                annotation_id: c.annotation_id,
-                request_id: op.operation_id.clone(),
+                annotation_id,
+                request_id: op_id.clone(),
             };
             let stored = store.create_annotation(cx.principal, req).await?;
             ack(&stored);
@@ -92,16 +86,12 @@ pub async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -
             }
             Ok(())
         }
-        Some(Operation::Update(u)) => {
-            let a = u.annotation.ok_or_else(|| Error::invalid("annotation.update.annotation: missing"))?;
-            validate::annotation_name("annotation.update.annotation.name", &a.name, inspection)?;
-            validate::geometry(&a, local)?;
-            let name = a.name.clone();
-            let update_mask = (!u.update_paths.is_empty()).then_some(prost_types::FieldMask { paths: u.update_paths });
+        AnnotationOp::Update { name, annotation, update_paths } => {
+            let update_mask = (!update_paths.is_empty()).then_some(prost_types::FieldMask { paths: update_paths });
             let req =
-                pb::UpdateAnnotationRequest { annotation: Some(frames::annotation(&a, &to_ref, rf)), update_mask };
+                pb::UpdateAnnotationRequest { annotation: Some(frames::annotation(&annotation, to_ref)), update_mask };
             let stored = match store.update_annotation(cx.principal, req).await {
-                Err(e) if is(&e, Code::Aborted) => return Err(cx.conflict(&name).await),
+                Err(e) if e.is_store(Code::Aborted) => return Err(cx.conflict(&name, e).await),
                 r => r?,
             };
             ack(&stored);
@@ -110,18 +100,18 @@ pub async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -
             }
             Ok(())
         }
-        Some(Operation::Delete(d)) => {
-            validate::annotation_name("annotation.delete.name", &d.name, inspection)?;
-            match store.delete_annotation(cx.principal, &d.name, d.version).await {
+        AnnotationOp::Delete { name, version } => {
+            let key = name.to_string();
+            match store.delete_annotation(cx.principal, &name, version).await {
                 Ok(()) => {}
-                Err(e) if is(&e, Code::Aborted) => return Err(cx.conflict(&d.name).await),
+                Err(e) if e.is_store(Code::Aborted) => return Err(cx.conflict(&name, e).await),
                 // A retried delete whose first attempt went through.
-                Err(e) if is(&e, Code::NotFound) && session.deleted(&d.name) => {}
+                Err(e) if e.is_store(Code::NotFound) && session.deleted(&key) => {}
                 Err(e) => return Err(e),
             }
-            ack(&pb::Annotation { name: d.name.clone(), ..Default::default() });
-            if !session.deleted(&d.name) {
-                announce(Event::Deleted(d.name))?.await?;
+            ack(&pb::Annotation { name: key.clone(), ..Default::default() });
+            if !session.deleted(&key) {
+                announce(Event::Deleted(key))?.await?;
             }
             Ok(())
         }
@@ -132,46 +122,36 @@ pub async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOperation) -
 /// (projected to x, y, yaw for PLANAR_3, z up in m_r), delivered to the robot,
 /// whose replica converts it into the robot's frame.
 #[tracing::instrument(name = "session.robot.target", skip_all, fields(target = %t.target_id, robot = %t.robot))]
-pub async fn robot_target(_cx: &Ctx<'_>, j: &Joined, t: pb::RobotTarget) -> Result<(), Error> {
+pub(crate) async fn robot_target(_cx: &Ctx<'_>, j: &Joined, t: pb::RobotTarget) -> Result<(), Error> {
     if !matches!(j.kind, pb::ParticipantKind::MrHeadset | pb::ParticipantKind::VrHeadset) {
-        return Err(Error::PermissionDenied("only MR and VR participants may send robot targets".into()));
+        return Err(Error::NotAllowed { allowed: "MR and VR", action: "send robot targets" });
     }
-    let (dof, pose) = validate::robot_target(&t, &j.frame.local)?;
-    let to_ref = j
-        .frame
-        .to_ref
-        .ok_or_else(|| Error::FailedPrecondition("robot targets need an alignment: send one first".into()))?;
-    let robot = j
-        .session
-        .participant(&t.robot)
-        .ok_or_else(|| Error::FailedPrecondition(format!("no participant {:?} in this session", t.robot)))?;
+    let t = validate::robot_target(t, j.frame.local())?;
+    let to_ref = j.frame.local_to_ref().ok_or(Error::NotAligned { what: "robot targets" })?;
+    let robot = j.session.participant(&t.robot).ok_or_else(|| Error::NoSuchParticipant(t.robot.clone()))?;
     if robot.kind != pb::ParticipantKind::Robot as i32 {
-        return Err(Error::FailedPrecondition(format!("participant {:?} is not a robot", t.robot)));
+        return Err(Error::NotARobot(t.robot));
     }
     if !robot.aligned {
-        return Err(Error::FailedPrecondition(format!("robot {:?} has no alignment yet", t.robot)));
+        return Err(Error::RobotNotAligned(t.robot));
     }
-    let mut y = to_ref * pose.iso;
-    if dof == pb::RobotDof::Planar3 {
-        y = frames::planar(&y);
+    let mut y = to_ref.compose(&t.pose)?;
+    if t.dof == pb::RobotDof::Planar3 {
+        y.iso = frames::planar(&y.iso);
     }
-    let target = pb::RobotTarget {
-        target_id: t.target_id,
-        robot: t.robot.clone(),
-        pose: Some(convert::rigid_to_pb(&pose.from_frame, j.session.ref_frame(), &y)),
-        dof: dof as i32,
-    };
+    let target =
+        pb::RobotTarget { target_id: t.target_id, robot: t.robot.clone(), pose: Some(into_pb(y)), dof: t.dof as i32 };
     j.session.topic()?.publish(BusEvent::new(j.id(), &t.robot, Out::RobotTarget(target))).await?;
     Ok(())
 }
 
 /// A robot's progress, broadcast to everyone.
 #[tracing::instrument(name = "session.robot.status", skip_all, fields(target = %s.target_id))]
-pub async fn robot_status(_cx: &Ctx<'_>, j: &Joined, s: pb::RobotStatus) -> Result<(), Error> {
+pub(crate) async fn robot_status(_cx: &Ctx<'_>, j: &Joined, s: pb::RobotStatus) -> Result<(), Error> {
     if j.kind != pb::ParticipantKind::Robot {
-        return Err(Error::PermissionDenied("only robot participants may report robot status".into()));
+        return Err(Error::NotAllowed { allowed: "robot", action: "report robot status" });
     }
-    validate::robot_status(&s)?;
+    let s = validate::robot_status(s)?;
     j.session.topic()?.publish(BusEvent::new(j.id(), "", Out::RobotStatus(s))).await?;
     Ok(())
 }

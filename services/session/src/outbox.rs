@@ -54,7 +54,7 @@ impl Stats {
 
 /// The queue is full: the participant does not keep up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Full;
+pub(crate) struct Full;
 
 #[derive(Debug, Default)]
 struct Inner {
@@ -71,11 +71,11 @@ struct Inner {
 }
 
 /// Most poses in one batch (bounds one message's size: ~100 B per pose).
-pub const MAX_POSES_PER_BATCH: usize = 512;
+const MAX_POSES_PER_BATCH: usize = 512;
 
 /// See the module docs.
 #[derive(Debug)]
-pub struct Outbox {
+pub(crate) struct Outbox {
     inner: Mutex<Inner>,
     notify: Notify,
     capacity: usize,
@@ -84,12 +84,12 @@ pub struct Outbox {
 }
 
 /// The response stream of one participant.
-pub type ResponseStream = Pin<Box<dyn Stream<Item = Result<pb::JoinResponse, Status>> + Send>>;
+pub(crate) type ResponseStream = Pin<Box<dyn Stream<Item = Result<pb::JoinResponse, Status>> + Send>>;
 
 impl Outbox {
     /// An outbox of at most `capacity` events that sends waiting poses at
     /// most once per `pose_interval`.
-    pub fn new(capacity: usize, pose_interval: Duration, stats: Arc<Stats>) -> Arc<Self> {
+    pub(crate) fn new(capacity: usize, pose_interval: Duration, stats: Arc<Stats>) -> Arc<Self> {
         Arc::new(Self {
             inner: Mutex::new(Inner::default()),
             notify: Notify::new(),
@@ -105,7 +105,7 @@ impl Outbox {
     }
 
     /// Queues a message; `Err(Full)` when the participant does not keep up.
-    pub fn push(&self, msg: pb::JoinResponse) -> Result<(), Full> {
+    pub(crate) fn push(&self, msg: pb::JoinResponse) -> Result<(), Full> {
         let mut inner = self.lock();
         if inner.closed.is_some() {
             return Ok(());
@@ -121,19 +121,19 @@ impl Outbox {
 
     /// A direct reply (ack, error) with seq 0; dropped with a warning if the
     /// participant is stalled (it gets a snapshot on the next event anyway).
-    pub fn reply(&self, msg: pb::join_response::Message) {
+    pub(crate) fn reply(&self, msg: pb::join_response::Message) {
         if self.push(pb::JoinResponse { seq: 0, message: Some(msg) }).is_err() {
             tracing::warn!("participant stalled, reply dropped");
         }
     }
 
     /// An in-stream error for `operation_id`.
-    pub fn error(&self, err: crate::Error, operation_id: &str) {
+    pub(crate) fn error(&self, err: &crate::Error, operation_id: &str) {
         self.reply(pb::join_response::Message::Error(err.to_session_error(operation_id)));
     }
 
     /// Drops everything queued and queues `msg` (a fresh snapshot) instead.
-    pub fn reset(&self, msg: pb::JoinResponse) {
+    pub(crate) fn reset(&self, msg: pb::JoinResponse) {
         let mut inner = self.lock();
         inner.events.clear();
         inner.poses.clear();
@@ -148,7 +148,7 @@ impl Outbox {
     /// Only the first waiting pose wakes the stream: it then sleeps until the
     /// batch is due, so a busy session does not wake every receiver for every
     /// pose.
-    pub fn offer_pose(&self, from: &Arc<str>, pose: pb::EncodedPose) {
+    pub(crate) fn offer_pose(&self, from: &Arc<str>, pose: pb::EncodedPose) {
         let mut inner = self.lock();
         if inner.closed.is_some() {
             return;
@@ -165,18 +165,18 @@ impl Outbox {
         }
     }
 
-    /// Ends the stream after what is queued, with `status` as its last item.
-    pub fn close(&self, status: Option<Status>) {
+    /// Ends the stream after what is queued, with `error` (as a status) as its last item.
+    pub(crate) fn close(&self, error: Option<crate::Error>) {
         let mut inner = self.lock();
         if inner.closed.is_none() {
-            inner.closed = Some(status);
+            inner.closed = Some(error.map(Status::from));
         }
         drop(inner);
         self.notify.notify_one();
     }
 
     /// Whether the stream was closed (ended, refused, or replaced).
-    pub fn is_closed(&self) -> bool {
+    pub(crate) fn is_closed(&self) -> bool {
         self.lock().closed.is_some()
     }
 
@@ -231,7 +231,7 @@ impl Outbox {
     }
 
     /// The response stream draining this outbox.
-    pub fn stream(self: Arc<Self>) -> ResponseStream {
+    pub(crate) fn stream(self: Arc<Self>) -> ResponseStream {
         Box::pin(futures::stream::unfold(self, |ob| async move { ob.next().await.map(|item| (item, ob)) }))
     }
 }
@@ -276,7 +276,7 @@ mod tests {
         assert_eq!(stats.coalesced_poses(), 9);
         ob.reset(pb::JoinResponse { seq: 9, message: None });
         offer(&ob, pose("a", 42.0));
-        ob.close(Some(Status::aborted("bye")));
+        ob.close(Some(crate::Error::Replaced));
         let items: Vec<_> = ob.clone().stream().collect().await;
         assert_eq!(items.len(), 3, "snapshot, newest pose, final status");
         assert_eq!(items[0].as_ref().map(|r| r.seq).ok(), Some(9));

@@ -13,13 +13,13 @@ use crate::outbox::{Outbox, ResponseStream};
 
 /// The session service.
 #[derive(Debug, Clone)]
-pub struct Sessions {
+pub(crate) struct Sessions {
     verifier: Verifier,
     hub: Arc<Hub>,
 }
 
 impl Sessions {
-    pub fn new(verifier: Verifier, hub: Arc<Hub>) -> Self {
+    pub(crate) fn new(verifier: Verifier, hub: Arc<Hub>) -> Self {
         Self { verifier, hub }
     }
 }
@@ -43,7 +43,7 @@ impl SessionService for Sessions {
         req: Request<pb::NotifySiteChangeRequest>,
     ) -> Result<Response<pb::NotifySiteChangeResponse>, Status> {
         let principal = self.verifier.principal(&req)?;
-        let sessions_notified = crate::notify::site_change(&self.hub, &principal, req.into_inner()).await?;
+        let sessions_notified = crate::notify::site_change(&self.hub, &principal, req.get_ref()).await?;
         Ok(Response::new(pb::NotifySiteChangeResponse { sessions_notified }))
     }
 }

@@ -8,13 +8,13 @@
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 
+use sim_kit::names::{AlignmentName, InspectionName, MapName};
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_response::Message;
-use tonic::Status;
 
 use crate::Error;
 use crate::bus::{BusEvent, Sink, Topic};
-use crate::frames::{self, Frame};
+use crate::frames::{self, Frame, Pose};
 use crate::outbox::Outbox;
 
 /// Distinct receiver frames whose converted pose is reused within one fan-out.
@@ -25,34 +25,39 @@ const MAX_ROBOT_STATES: usize = 256;
 
 /// What is fixed about a session once opened.
 #[derive(Debug)]
-pub struct Info {
+pub(crate) struct Info {
     /// `{site}.{inspection}`: the bus key.
     pub key: String,
-    pub site: String,
-    /// `sites/{site}/inspections/{inspection}`.
-    pub inspection: String,
-    /// The inspection's map (`sites/{site}/maps/{map}`), may be empty.
-    pub map: String,
+    pub inspection: InspectionName,
+    /// The inspection's map, if it has one.
+    pub map: Option<MapName>,
     /// Name of m_r: the map's frame, or else the first alignment's target frame.
     pub reference_frame: OnceLock<String>,
     /// Panoramas of the map (in m_r) when the session was opened.
     pub panoramas: Vec<pb::Panorama>,
 }
 
+impl Info {
+    /// The bus key of an inspection's session.
+    pub(crate) fn key(inspection: &InspectionName) -> String {
+        format!("{}.{}", inspection.site(), inspection.inspection())
+    }
+}
+
 /// A participant connected to this replica.
 #[derive(Debug)]
-pub struct Member {
+pub(crate) struct Member {
     /// Connection id: a reconnect replaces the member, and only the current
     /// connection may detach it.
     pub conn: u64,
     pub subject: String,
     pub participant: pb::Participant,
     pub frame: Frame,
-    /// The alignment giving `frame`, if any (`sites/{site}/alignments/{a}`).
-    pub alignment: Option<String>,
+    /// The alignment giving `frame`, if any.
+    pub alignment: Option<AlignmentName>,
     /// Tells the member's connection to move to another alignment (when its
     /// alignment is superseded by a recompute).
-    pub realign: tokio::sync::mpsc::Sender<String>,
+    pub realign: tokio::sync::mpsc::Sender<AlignmentName>,
     pub outbox: Arc<Outbox>,
 }
 
@@ -64,7 +69,7 @@ struct State {
     log: VecDeque<(u64, BusEvent)>,
     roster: BTreeMap<String, pb::Participant>,
     /// Latest pose per participant, in m_r.
-    poses: HashMap<String, pb::PoseSample>,
+    poses: HashMap<String, Pose>,
     /// Annotations in m_r with the seq of the event that last set them.
     annotations: HashMap<String, (pb::Annotation, u64)>,
     /// Deleted annotations with the seq of the deletion.
@@ -81,7 +86,7 @@ struct State {
 
 /// See the module docs.
 #[derive(Debug)]
-pub struct Session {
+pub(crate) struct Session {
     pub info: Info,
     state: Mutex<State>,
     replay_capacity: usize,
@@ -89,7 +94,7 @@ pub struct Session {
 }
 
 impl Session {
-    pub fn new(info: Info, replay_capacity: usize) -> Self {
+    pub(crate) fn new(info: Info, replay_capacity: usize) -> Self {
         Self {
             info,
             state: Mutex::new(State::default()),
@@ -102,30 +107,25 @@ impl Session {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    pub fn set_topic(&self, topic: Arc<dyn Topic>) {
+    pub(crate) fn set_topic(&self, topic: Arc<dyn Topic>) {
         let _ = self.topic.set(topic);
     }
 
-    pub fn topic(&self) -> Result<&Arc<dyn Topic>, Error> {
+    pub(crate) fn topic(&self) -> Result<&Arc<dyn Topic>, Error> {
         self.topic.get().ok_or_else(|| Error::Bus("session is not subscribed".into()))
     }
 
-    /// The name of m_r (`m_r` until an alignment or the map names it).
-    pub fn ref_frame(&self) -> &str {
-        self.info.reference_frame.get().map(String::as_str).unwrap_or("m_r")
-    }
-
     /// The seq of the last applied event.
-    pub fn last_seq(&self) -> u64 {
+    pub(crate) fn last_seq(&self) -> u64 {
         self.lock().last_seq
     }
 
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.lock().members.is_empty()
     }
 
     /// Marks the session closed if it has no member; returns whether it did.
-    pub fn close_if_empty(&self) -> bool {
+    pub(crate) fn close_if_empty(&self) -> bool {
         let mut st = self.lock();
         if st.members.is_empty() {
             st.closed = true;
@@ -134,24 +134,24 @@ impl Session {
     }
 
     /// The roster entry of a participant (any replica).
-    pub fn participant(&self, id: &str) -> Option<pb::Participant> {
+    pub(crate) fn participant(&self, id: &str) -> Option<pb::Participant> {
         self.lock().roster.get(id).cloned()
     }
 
     /// Whether an event already announced `name` at `version` or later.
-    pub fn announced(&self, name: &str, version: i64) -> bool {
+    pub(crate) fn announced(&self, name: &str, version: i64) -> bool {
         self.lock().announced.get(name).is_some_and(|v| *v >= version)
     }
 
     /// Whether an event announced the deletion of `name`.
-    pub fn deleted(&self, name: &str) -> bool {
+    pub(crate) fn deleted(&self, name: &str) -> bool {
         self.lock().tombstones.contains_key(name)
     }
 
     /// Adds a member. `fresh` is the store's annotation list, read after
     /// `listed_at` was the last seq. With a covered `resume_after` the member
     /// gets the missed events, else a snapshot. Returns whether it resumed.
-    pub fn attach(
+    pub(crate) fn attach(
         &self,
         member: Member,
         resume_after: u64,
@@ -160,17 +160,15 @@ impl Session {
     ) -> Result<bool, Error> {
         let mut st = self.lock();
         if st.closed {
-            return Err(Error::Bus("the session was just closed on this replica: send hello again".into()));
+            return Err(Error::SessionClosed);
         }
         st.merge(fresh, listed_at);
         let id = member.participant.participant_id.clone();
         if let Some(old) = st.members.get(&id) {
             if old.subject != member.subject {
-                return Err(Error::AlreadyExists(format!(
-                    "participant {id:?} is already connected by another principal"
-                )));
+                return Err(Error::ParticipantTaken(id));
             }
-            old.outbox.close(Some(Status::aborted("replaced by a newer connection of the same participant")));
+            old.outbox.close(Some(Error::Replaced));
         }
         let resumed = resume_after > 0 && resume_after >= st.evicted_upto && resume_after <= st.last_seq;
         if resumed {
@@ -192,7 +190,7 @@ impl Session {
     }
 
     /// Removes the member if `conn` is still its connection.
-    pub fn detach(&self, id: &str, conn: u64) -> bool {
+    pub(crate) fn detach(&self, id: &str, conn: u64) -> bool {
         let mut st = self.lock();
         if st.members.get(id).is_some_and(|m| m.conn == conn) {
             st.members.remove(id);
@@ -203,13 +201,13 @@ impl Session {
     }
 
     /// Gives a member a (new) alignment; it gets a fresh snapshot in its new frame.
-    pub fn realign(&self, id: &str, conn: u64, frame: Frame, alignment: &str) {
+    pub(crate) fn realign(&self, id: &str, conn: u64, frame: Frame, alignment: &AlignmentName) {
         let mut st = self.lock();
         let Some(mut m) = st.members.remove(id) else { return };
         if m.conn == conn {
-            m.participant.aligned = frame.aligned();
+            m.participant.aligned = frame.is_aligned();
             m.frame = frame;
-            m.alignment = Some(alignment.to_string());
+            m.alignment = Some(alignment.clone());
             let snap = snapshot(&self.info, &st, &m);
             if m.outbox.push(snap.clone()).is_err() {
                 m.outbox.reset(snap);
@@ -249,22 +247,30 @@ impl Sink for Session {
                 m.outbox.reset(snapshot(&self.info, st, m));
             }
         }
-        if let Some(Message::AlignmentSuperseded(s)) = ev.message() {
-            for m in st.members.values().filter(|m| m.alignment.as_deref() == Some(s.old_alignment.as_str())) {
-                if m.realign.try_send(s.new_alignment.clone()).is_err() {
-                    tracing::warn!(participant = %m.participant.participant_id, alignment = %s.new_alignment, "realignment not queued");
+        if let Some(Message::AlignmentSuperseded(s)) = ev.message()
+            && let (Ok(old), Ok(new)) = (
+                AlignmentName::parse("old_alignment", &s.old_alignment),
+                AlignmentName::parse("new_alignment", &s.new_alignment),
+            )
+        {
+            for m in st.members.values().filter(|m| m.alignment.as_ref() == Some(&old)) {
+                if m.realign.try_send(new.clone()).is_err() {
+                    tracing::warn!(participant = %m.participant.participant_id, alignment = %new, "realignment not queued");
                 }
             }
         }
     }
 
     fn on_pose(&self, pose: &pb::ParticipantPose) {
+        // Validated once (outside the lock), converted once per receiver frame.
+        let Some(Ok(sample)) = pose.pose.as_ref().map(Pose::parse) else { return };
         let mut st = self.lock();
-        let Some(sample) = pose.pose.as_ref() else { return };
         if !st.roster.contains_key(&pose.participant_id) {
             return; // left already
         }
-        st.poses.insert(pose.participant_id.clone(), sample.clone());
+        st.poses.insert(pose.participant_id.clone(), sample);
+        let st = &*st;
+        let Some(sample) = st.poses.get(&pose.participant_id) else { return };
         // Members that share a frame (same local frame and alignment) get the
         // same converted pose: convert once per distinct frame, share it.
         let from: Arc<str> = Arc::from(pose.participant_id.as_str());
@@ -366,11 +372,11 @@ fn offer_poses(st: &State, m: &Member) {
     }
 }
 
-/// A pose in m_r as member `m` sees it (`None` while `m` is unaligned).
-fn pose_for(m: &Member, from: &str, sample: &pb::PoseSample) -> Option<pb::ParticipantPose> {
-    let iso = m.frame.from_ref()?;
-    let pose = frames::pose(sample, &iso, &m.frame.local).ok()?;
-    Some(pb::ParticipantPose { participant_id: from.to_string(), pose: Some(pose) })
+/// A pose in m_r as member `m` sees it: X^{m_j} = (T_{m_j}^{m_r})^{-1} X^{m_r}
+/// (`None` while `m` is unaligned).
+fn pose_for(m: &Member, from: &str, sample: &Pose) -> Option<pb::ParticipantPose> {
+    let pose = sample.moved(m.frame.ref_to_local()?).ok()?;
+    Some(pb::ParticipantPose { participant_id: from.to_string(), pose: Some(pose.into_pb()) })
 }
 
 /// The event as member `m` receives it, or `None` if it is not for `m`.
@@ -384,21 +390,17 @@ fn view(m: &Member, seq: u64, ev: &BusEvent) -> Option<pb::JoinResponse> {
         Message::ParticipantJoined(p) if p.participant_id == *me => return None,
         Message::ParticipantLeft(l) if l.participant_id == *me => return None,
         Message::Annotation(pb::AnnotationEvent { event }) => {
-            let iso = m.frame.from_ref()?;
+            let from_ref = m.frame.ref_to_local()?;
             let event = match event.as_ref()? {
-                Event::Created(a) => Event::Created(frames::annotation(a, &iso, &m.frame.local)),
-                Event::Updated(a) => Event::Updated(frames::annotation(a, &iso, &m.frame.local)),
+                Event::Created(a) => Event::Created(frames::annotation(a, from_ref)),
+                Event::Updated(a) => Event::Updated(frames::annotation(a, from_ref)),
                 Event::Deleted(n) => Event::Deleted(n.clone()),
             };
             Message::Annotation(pb::AnnotationEvent { event: Some(event) })
         }
-        Message::PanoramaAdded(p) => {
-            let iso = m.frame.from_ref()?;
-            Message::PanoramaAdded(frames::panorama(p, &iso, &m.frame.local)?)
-        }
+        Message::PanoramaAdded(p) => Message::PanoramaAdded(frames::panorama(p, m.frame.ref_to_local()?)?),
         Message::RobotTarget(t) => {
-            let iso = m.frame.from_ref()?;
-            let pose = frames::rigid(t.pose.as_ref()?, &iso, &m.frame.local).ok()?;
+            let pose = frames::rigid(t.pose.as_ref()?, m.frame.ref_to_local()?)?;
             Message::RobotTarget(pb::RobotTarget { pose: Some(pose), ..t.clone() })
         }
         other => other.clone(),
@@ -410,7 +412,7 @@ fn view(m: &Member, seq: u64, ev: &BusEvent) -> Option<pb::JoinResponse> {
 /// back while `m` is unaligned.
 fn snapshot(info: &Info, st: &State, m: &Member) -> pb::JoinResponse {
     let me = &m.participant.participant_id;
-    let from = m.frame.from_ref();
+    let from = m.frame.ref_to_local();
     let mut participants: Vec<pb::Participant> =
         st.roster.values().filter(|p| p.participant_id != *me).cloned().collect();
     participants.push(m.participant.clone());
@@ -421,16 +423,14 @@ fn snapshot(info: &Info, st: &State, m: &Member) -> pb::JoinResponse {
         aligned: from.is_some(),
         ..Default::default()
     };
-    if let Some(iso) = from {
-        let local = &m.frame.local;
+    if let Some(from_ref) = from {
         snap.poses = st.poses.iter().filter(|(id, _)| *id != me).filter_map(|(id, s)| pose_for(m, id, s)).collect();
-        let mut annotations: Vec<_> =
-            st.annotations.values().map(|(a, _)| frames::annotation(a, &iso, local)).collect();
+        let mut annotations: Vec<_> = st.annotations.values().map(|(a, _)| frames::annotation(a, from_ref)).collect();
         annotations.sort_by(|a, b| a.name.cmp(&b.name));
         snap.annotations = annotations;
         let initial = info.panoramas.iter().filter(|p| !st.panoramas_added.contains_key(&p.name));
         snap.panoramas =
-            initial.chain(st.panoramas_added.values()).filter_map(|p| frames::panorama(p, &iso, local)).collect();
+            initial.chain(st.panoramas_added.values()).filter_map(|p| frames::panorama(p, from_ref)).collect();
     }
     pb::JoinResponse { seq: st.last_seq, message: Some(Message::Snapshot(snap)) }
 }

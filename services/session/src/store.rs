@@ -1,16 +1,18 @@
-//! The map store as the session service uses it. Every call carries the
-//! caller's identity: the verified principal of the stream is signed again into
-//! `x-sim-principal` / `x-sim-principal-sig` with the shared internal secret,
-//! exactly as the gateway signs it. (Re-signing, rather than copying the
-//! incoming headers, keeps calls valid in sessions longer than the signature's
-//! five-minute replay window; the identity — subject, role, sites — is the same.)
+//! The map store as the session service uses it: thin calls on
+//! [`sim_client::MapStoreClient`], which signs the stream's verified principal
+//! again for every call (the one documented identity-forwarding choice: a
+//! session outlives the signature's replay window; see `sim_client`), and
+//! [`sim_client::list_all`] for paging.
 
-use sim_kit::principal::{Principal, Verifier};
+use std::future::Future;
+
+use sim_client::MapStoreClient;
+use sim_kit::names::{AnnotationName, InspectionName, MapName, PanoramaName, SiteName};
+use sim_kit::principal::Principal;
 use sim_proto::v1 as pb;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
-use tonic::Request;
-use tonic::metadata::MetadataMap;
 use tonic::transport::Channel;
+use tonic::{Request, Response, Status};
 use tracing::Instrument as _;
 
 use crate::Error;
@@ -20,183 +22,165 @@ use crate::Error;
 const PAGE_SIZE: i32 = 500;
 const MAX_PAGES: usize = 100;
 
-/// A map store client acting for one principal at a time.
+type Grpc = MapStoreServiceClient<Channel>;
+
+/// See the module docs.
 #[derive(Debug, Clone)]
-pub struct MapStore {
-    client: MapStoreServiceClient<Channel>,
-    verifier: Verifier,
+pub(crate) struct MapStore {
+    client: MapStoreClient,
 }
 
 impl MapStore {
-    /// A lazily connecting client of `url`.
-    pub fn connect_lazy(url: &str, verifier: Verifier, max_message_bytes: usize) -> Result<Self, Error> {
-        let channel = tonic::transport::Endpoint::from_shared(url.to_string())
-            .map_err(|source| Error::MapStoreUrl { url: url.to_string(), source })?
-            .connect_lazy();
-        let client = MapStoreServiceClient::new(channel).max_decoding_message_size(max_message_bytes);
-        Ok(Self { client, verifier })
+    pub(crate) fn new(client: MapStoreClient) -> Self {
+        Self { client }
     }
 
-    fn req<T>(&self, principal: &Principal, msg: T) -> Request<T> {
-        let mut headers = http::HeaderMap::new();
-        principal.sign_into(self.verifier.secret(), &mut headers);
-        let mut req = Request::new(msg);
-        *req.metadata_mut() = MetadataMap::from_headers(headers);
-        req
+    /// One call of `rpc` with `msg` for `p`, in `span`.
+    async fn call<T, R, F, Fut>(&self, p: &Principal, span: tracing::Span, msg: T, rpc: F) -> Result<R, Error>
+    where
+        F: FnOnce(Grpc, Request<T>) -> Fut,
+        Fut: Future<Output = Result<Response<R>, Status>>,
+    {
+        let req = self.client.request(p, msg);
+        rpc(self.client.grpc(), req).instrument(span).await.map(Response::into_inner).map_err(Error::store)
     }
 
-    pub async fn get_inspection(&self, p: &Principal, name: &str) -> Result<pb::Inspection, Error> {
-        let req = self.req(p, pb::GetInspectionRequest { name: name.into() });
-        let mut c = self.client.clone();
-        async move { c.get_inspection(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.get_inspection"))
-            .await
+    pub(crate) async fn get_inspection(&self, p: &Principal, name: &InspectionName) -> Result<pb::Inspection, Error> {
+        let msg = pb::GetInspectionRequest { name: name.to_string() };
+        let span = tracing::info_span!("session.store.get_inspection");
+        self.call(p, span, msg, |mut c, r| async move { c.get_inspection(r).await }).await
     }
 
-    pub async fn get_map(&self, p: &Principal, name: &str) -> Result<pb::Map, Error> {
-        let req = self.req(p, pb::GetMapRequest { name: name.into() });
-        let mut c = self.client.clone();
-        async move { c.get_map(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.get_map"))
-            .await
+    pub(crate) async fn get_map(&self, p: &Principal, name: &MapName) -> Result<pb::Map, Error> {
+        let msg = pb::GetMapRequest { name: name.to_string() };
+        let span = tracing::info_span!("session.store.get_map");
+        self.call(p, span, msg, |mut c, r| async move { c.get_map(r).await }).await
     }
 
-    pub async fn get_alignment(&self, p: &Principal, name: &str) -> Result<pb::Alignment, Error> {
-        let req = self.req(p, pb::GetAlignmentRequest { name: name.into() });
-        let mut c = self.client.clone();
-        async move { c.get_alignment(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.get_alignment"))
-            .await
+    pub(crate) async fn get_alignment(
+        &self,
+        p: &Principal,
+        name: &sim_kit::names::AlignmentName,
+    ) -> Result<pb::Alignment, Error> {
+        let msg = pb::GetAlignmentRequest { name: name.to_string() };
+        let span = tracing::info_span!("session.store.get_alignment");
+        self.call(p, span, msg, |mut c, r| async move { c.get_alignment(r).await }).await
     }
 
-    pub async fn get_panorama(&self, p: &Principal, name: &str) -> Result<pb::Panorama, Error> {
-        let req = self.req(p, pb::GetPanoramaRequest { name: name.into() });
-        let mut c = self.client.clone();
-        async move { c.get_panorama(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.get_panorama"))
-            .await
+    pub(crate) async fn get_panorama(&self, p: &Principal, name: &PanoramaName) -> Result<pb::Panorama, Error> {
+        let msg = pb::GetPanoramaRequest { name: name.to_string() };
+        let span = tracing::info_span!("session.store.get_panorama");
+        self.call(p, span, msg, |mut c, r| async move { c.get_panorama(r).await }).await
     }
 
-    /// Every inspection of `site` (`sites/{site}`) that is not completed.
-    pub async fn list_open_inspections(&self, p: &Principal, site: &str) -> Result<Vec<pb::Inspection>, Error> {
-        let span = tracing::info_span!("session.store.list_open_inspections", site);
-        async move {
-            let mut out = Vec::new();
-            let mut token = String::new();
-            for _ in 0..MAX_PAGES {
-                let req = self.req(
-                    p,
-                    pb::ListInspectionsRequest {
-                        parent: site.into(),
-                        page_size: PAGE_SIZE,
-                        page_token: token.clone(),
-                        ..Default::default()
-                    },
-                );
-                let resp = self.client.clone().list_inspections(req).await.map_err(Error::Store)?.into_inner();
-                out.extend(resp.inspections.into_iter().filter(|i| i.state != pb::InspectionState::Completed as i32));
-                if resp.next_page_token.is_empty() {
-                    break;
-                }
-                token = resp.next_page_token;
+    pub(crate) async fn get_annotation(&self, p: &Principal, name: &AnnotationName) -> Result<pb::Annotation, Error> {
+        let msg = pb::GetAnnotationRequest { name: name.to_string() };
+        let span = tracing::info_span!("session.store.get_annotation");
+        self.call(p, span, msg, |mut c, r| async move { c.get_annotation(r).await }).await
+    }
+
+    pub(crate) async fn create_annotation(
+        &self,
+        p: &Principal,
+        msg: pb::CreateAnnotationRequest,
+    ) -> Result<pb::Annotation, Error> {
+        let span = tracing::info_span!("session.store.create_annotation");
+        self.call(p, span, msg, |mut c, r| async move { c.create_annotation(r).await }).await
+    }
+
+    pub(crate) async fn update_annotation(
+        &self,
+        p: &Principal,
+        msg: pb::UpdateAnnotationRequest,
+    ) -> Result<pb::Annotation, Error> {
+        let span = tracing::info_span!("session.store.update_annotation");
+        self.call(p, span, msg, |mut c, r| async move { c.update_annotation(r).await }).await
+    }
+
+    pub(crate) async fn delete_annotation(
+        &self,
+        p: &Principal,
+        name: &AnnotationName,
+        version: i64,
+    ) -> Result<(), Error> {
+        let msg = pb::DeleteAnnotationRequest { name: name.to_string(), version };
+        let span = tracing::info_span!("session.store.delete_annotation");
+        self.call(p, span, msg, |mut c, r| async move { c.delete_annotation(r).await }).await.map(|_| ())
+    }
+
+    /// Every inspection of `site` that is not completed.
+    pub(crate) async fn list_open_inspections(
+        &self,
+        p: &Principal,
+        site: &SiteName,
+    ) -> Result<Vec<pb::Inspection>, Error> {
+        let span = tracing::info_span!("session.store.list_open_inspections", site = %site);
+        let parent = site.to_string();
+        let listed = sim_client::list_all(MAX_PAGES, |page_token| {
+            let msg = pb::ListInspectionsRequest {
+                parent: parent.clone(),
+                page_size: PAGE_SIZE,
+                page_token,
+                ..Default::default()
+            };
+            let req = self.client.request(p, msg);
+            let mut c = self.client.grpc();
+            async move {
+                let r = c.list_inspections(req).await.map_err(Error::store)?.into_inner();
+                Ok::<_, Error>((r.inspections, r.next_page_token))
             }
-            Ok(out)
-        }
+        })
         .instrument(span)
-        .await
+        .await?;
+        let completed = pb::InspectionState::Completed as i32;
+        Ok(listed.items.into_iter().filter(|i| i.state != completed).collect())
     }
 
     /// Every annotation of `inspection` (in m_r).
-    pub async fn list_annotations(&self, p: &Principal, inspection: &str) -> Result<Vec<pb::Annotation>, Error> {
-        let span = tracing::info_span!("session.store.list_annotations", inspection);
-        async move {
-            let mut out = Vec::new();
-            let mut token = String::new();
-            for _ in 0..MAX_PAGES {
-                let req = self.req(
-                    p,
-                    pb::ListAnnotationsRequest {
-                        parent: inspection.into(),
-                        page_size: PAGE_SIZE,
-                        page_token: token.clone(),
-                        ..Default::default()
-                    },
-                );
-                let resp = self.client.clone().list_annotations(req).await.map_err(Error::Store)?.into_inner();
-                out.extend(resp.annotations);
-                if resp.next_page_token.is_empty() {
-                    return Ok(out);
-                }
-                token = resp.next_page_token;
+    pub(crate) async fn list_annotations(
+        &self,
+        p: &Principal,
+        inspection: &InspectionName,
+    ) -> Result<Vec<pb::Annotation>, Error> {
+        let span = tracing::info_span!("session.store.list_annotations", inspection = %inspection);
+        let parent = inspection.to_string();
+        let listed = sim_client::list_all(MAX_PAGES, |page_token| {
+            let msg = pb::ListAnnotationsRequest {
+                parent: parent.clone(),
+                page_size: PAGE_SIZE,
+                page_token,
+                ..Default::default()
+            };
+            let req = self.client.request(p, msg);
+            let mut c = self.client.grpc();
+            async move {
+                let r = c.list_annotations(req).await.map_err(Error::store)?.into_inner();
+                Ok::<_, Error>((r.annotations, r.next_page_token))
             }
-            tracing::warn!(count = out.len(), "annotation list truncated");
-            Ok(out)
+        })
+        .instrument(span.clone())
+        .await?;
+        if listed.truncated {
+            span.in_scope(|| tracing::warn!(count = listed.items.len(), "annotation list truncated"));
         }
-        .instrument(span)
-        .await
+        Ok(listed.items)
     }
 
     /// Every panorama placed in `map` (in m_r).
-    pub async fn list_panoramas(&self, p: &Principal, map: &str) -> Result<Vec<pb::Panorama>, Error> {
-        let span = tracing::info_span!("session.store.list_panoramas", map);
-        async move {
-            let mut out = Vec::new();
-            let mut token = String::new();
-            for _ in 0..MAX_PAGES {
-                let req = self.req(
-                    p,
-                    pb::ListPanoramasRequest { parent: map.into(), page_size: PAGE_SIZE, page_token: token.clone() },
-                );
-                let resp = self.client.clone().list_panoramas(req).await.map_err(Error::Store)?.into_inner();
-                out.extend(resp.panoramas);
-                if resp.next_page_token.is_empty() {
-                    return Ok(out);
-                }
-                token = resp.next_page_token;
+    pub(crate) async fn list_panoramas(&self, p: &Principal, map: &MapName) -> Result<Vec<pb::Panorama>, Error> {
+        let span = tracing::info_span!("session.store.list_panoramas", map = %map);
+        let parent = map.to_string();
+        let listed = sim_client::list_all(MAX_PAGES, |page_token| {
+            let msg = pb::ListPanoramasRequest { parent: parent.clone(), page_size: PAGE_SIZE, page_token };
+            let req = self.client.request(p, msg);
+            let mut c = self.client.grpc();
+            async move {
+                let r = c.list_panoramas(req).await.map_err(Error::store)?.into_inner();
+                Ok::<_, Error>((r.panoramas, r.next_page_token))
             }
-            Ok(out)
-        }
+        })
         .instrument(span)
-        .await
-    }
-
-    pub async fn create_annotation(
-        &self,
-        p: &Principal,
-        r: pb::CreateAnnotationRequest,
-    ) -> Result<pb::Annotation, Error> {
-        let req = self.req(p, r);
-        let mut c = self.client.clone();
-        async move { c.create_annotation(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.create_annotation"))
-            .await
-    }
-
-    pub async fn update_annotation(
-        &self,
-        p: &Principal,
-        r: pb::UpdateAnnotationRequest,
-    ) -> Result<pb::Annotation, Error> {
-        let req = self.req(p, r);
-        let mut c = self.client.clone();
-        async move { c.update_annotation(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.update_annotation"))
-            .await
-    }
-
-    pub async fn delete_annotation(&self, p: &Principal, name: &str, version: i64) -> Result<(), Error> {
-        let req = self.req(p, pb::DeleteAnnotationRequest { name: name.into(), version });
-        let mut c = self.client.clone();
-        async move { c.delete_annotation(req).await.map(|_| ()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.delete_annotation"))
-            .await
-    }
-
-    pub async fn get_annotation(&self, p: &Principal, name: &str) -> Result<pb::Annotation, Error> {
-        let req = self.req(p, pb::GetAnnotationRequest { name: name.into() });
-        let mut c = self.client.clone();
-        async move { c.get_annotation(req).await.map(|r| r.into_inner()).map_err(Error::Store) }
-            .instrument(tracing::info_span!("session.store.get_annotation"))
-            .await
+        .await?;
+        Ok(listed.items)
     }
 }
