@@ -2,15 +2,16 @@
 //! pose translation) is kept as a PointZ for "anchors near a point" queries.
 
 use chrono::{DateTime, Utc};
+use sim_geometry::NamedTransform;
+use sim_kit::names::{AnchorName, MapName};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
 use crate::Store;
-use crate::db::{delete_versioned, push_after, push_order, version_error};
+use crate::db::{bind_key, delete_versioned, push_page, version_error};
 use crate::error::{Error, Result, insert_error};
-use crate::maps::map_name;
 use crate::page::{Cursor, Page, PageRequest};
-use crate::pose::Pose;
+use crate::pose;
 use crate::wkb::P3;
 
 /// Pinhole intrinsics as stored.
@@ -30,11 +31,9 @@ pub struct Pinhole {
 /// with `full = true`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnchorRow {
-    pub site_id: String,
-    pub map_id: String,
-    pub id: String,
+    pub name: AnchorName,
     /// T_cr^mr.
-    pub pose: Pose,
+    pub pose: NamedTransform,
     pub camera: Pinhole,
     pub feature_type: i32,
     pub keypoint_count: i32,
@@ -48,7 +47,7 @@ pub struct AnchorRow {
 /// Fields of a new anchor.
 #[derive(Debug, Clone)]
 pub struct NewAnchor {
-    pub pose: Pose,
+    pub pose: NamedTransform,
     pub camera: Pinhole,
     pub feature_type: i32,
     pub keypoint_count: i32,
@@ -59,7 +58,7 @@ pub struct NewAnchor {
 /// Changes to an anchor; `None` leaves a field unchanged.
 #[derive(Debug, Clone, Default)]
 pub struct AnchorPatch {
-    pub pose: Option<Pose>,
+    pub pose: Option<NamedTransform>,
     pub camera: Option<Pinhole>,
     pub feature_type: Option<i32>,
     pub keypoint_count: Option<i32>,
@@ -79,10 +78,7 @@ fn cols(full: bool) -> String {
     }
 }
 
-/// `sites/{site}/maps/{map}/anchors/{anchor}`.
-pub fn anchor_name(site: &str, map: &str, id: &str) -> String {
-    format!("sites/{site}/maps/{map}/anchors/{id}")
-}
+const VERSION: &str = "SELECT version FROM anchors WHERE site_id = $1 AND map_id = $2 AND id = $3";
 
 fn decode(row: &PgRow) -> Result<AnchorRow> {
     let d: Option<Vec<f64>> = row.try_get("distortion")?;
@@ -92,10 +88,12 @@ fn decode(row: &PgRow) -> Result<AnchorRow> {
         Some(_) => return Err(Error::Corrupt("distortion must have 5 values".into())),
     };
     Ok(AnchorRow {
-        site_id: row.try_get("site_id")?,
-        map_id: row.try_get("map_id")?,
-        id: row.try_get("id")?,
-        pose: Pose::read(row, "pose_")?,
+        name: AnchorName::new(
+            row.try_get::<String, _>("site_id")?,
+            row.try_get::<String, _>("map_id")?,
+            row.try_get::<String, _>("id")?,
+        )?,
+        pose: pose::read(row, "pose_")?,
         camera: Pinhole {
             fx: row.try_get("fx")?,
             fy: row.try_get("fy")?,
@@ -116,52 +114,33 @@ fn decode(row: &PgRow) -> Result<AnchorRow> {
 }
 
 impl Store {
-    /// Creates anchor `id` of `site/map`; idempotent on `request_id`.
-    pub async fn create_anchor(
-        &self,
-        site: &str,
-        map: &str,
-        id: &str,
-        new: &NewAnchor,
-        request_id: Option<&str>,
-    ) -> Result<AnchorRow> {
-        let name = anchor_name(site, map, id);
-        let (p, c) = (&new.pose, &new.camera);
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+    /// Creates anchor `name`; idempotent on `request_id`.
+    pub async fn create_anchor(&self, name: &AnchorName, new: &NewAnchor, request_id: Option<&str>) -> Result<AnchorRow> {
+        let c = &new.camera;
+        let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO anchors (site_id, map_id, id, pose_from_frame, pose_to_frame, pose_qw, pose_qx, pose_qy, \
              pose_qz, pose_tx, pose_ty, pose_tz, position, fx, fy, cx, cy, width, height, distortion, feature_type, \
              keypoint_count, features, global_descriptor, request_id) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, \
              $10, $11, $12, ST_MakePoint($10, $11, $12), $13, $14, $15, $16, $17, $18, $19, $20, $21, $22, $23, $24) \
              ON CONFLICT (site_id, map_id, request_id) DO NOTHING RETURNING {}",
             cols(true)
-        )))
-        .bind(site)
-        .bind(map)
-        .bind(id)
-        .bind(&p.from_frame)
-        .bind(&p.to_frame)
-        .bind(p.rotation[0])
-        .bind(p.rotation[1])
-        .bind(p.rotation[2])
-        .bind(p.rotation[3])
-        .bind(p.translation[0])
-        .bind(p.translation[1])
-        .bind(p.translation[2])
-        .bind(c.fx)
-        .bind(c.fy)
-        .bind(c.cx)
-        .bind(c.cy)
-        .bind(c.width)
-        .bind(c.height)
-        .bind(c.distortion.map(|d| d.to_vec()))
-        .bind(new.feature_type)
-        .bind(new.keypoint_count)
-        .bind(&new.features)
-        .bind(&new.global_descriptor)
-        .bind(request_id)
-        .fetch_optional(&self.pool)
-        .await
-        .map_err(|e| insert_error(e, "anchor", &name, |_| Error::not_found("map", map_name(site, map))))?;
+        )));
+        let row = pose::bind(bind_key(q, name), Some(&new.pose))
+            .bind(c.fx)
+            .bind(c.fy)
+            .bind(c.cx)
+            .bind(c.cy)
+            .bind(c.width)
+            .bind(c.height)
+            .bind(c.distortion.map(|d| d.to_vec()))
+            .bind(new.feature_type)
+            .bind(new.keypoint_count)
+            .bind(&new.features)
+            .bind(&new.global_descriptor)
+            .bind(request_id)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| insert_error(e, "anchor", name, |_| Error::not_found("map", name.map_name())))?;
         if let Some(row) = row {
             return decode(&row);
         }
@@ -169,8 +148,8 @@ impl Store {
             "SELECT {} FROM anchors WHERE site_id = $1 AND map_id = $2 AND request_id = $3",
             cols(true)
         )))
-        .bind(site)
-        .bind(map)
+        .bind(name.site())
+        .bind(name.map())
         .bind(request_id)
         .fetch_optional(&self.pool)
         .await?
@@ -178,34 +157,28 @@ impl Store {
         decode(&row)
     }
 
-    /// The anchor `site/map/id`; features and descriptor only when `full`.
-    pub async fn get_anchor(&self, site: &str, map: &str, id: &str, full: bool) -> Result<AnchorRow> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+    /// The anchor `name`; features and descriptor only when `full`.
+    pub async fn get_anchor(&self, name: &AnchorName, full: bool) -> Result<AnchorRow> {
+        let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "SELECT {} FROM anchors WHERE site_id = $1 AND map_id = $2 AND id = $3",
             cols(full)
-        )))
-        .bind(site)
-        .bind(map)
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?
-        .ok_or_else(|| Error::not_found("anchor", anchor_name(site, map, id)))?;
+        )));
+        let row = bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("anchor", name))?;
         decode(&row)
     }
 
-    /// Lists anchors of `site/map`, optionally only those whose camera centre
-    /// lies within `radius` metres of `near`.
+    /// Lists anchors of `map`, optionally only those whose camera centre lies
+    /// within `radius` metres of `near`.
     pub async fn list_anchors(
         &self,
-        site: &str,
-        map: &str,
+        map: &MapName,
         near: Option<(P3, f64)>,
         full: bool,
         page: &PageRequest,
     ) -> Result<Page<AnchorRow>> {
         let cursor = page.cursor(1)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {} FROM anchors WHERE site_id = ", cols(full)));
-        qb.push_bind(site.to_string()).push(" AND map_id = ").push_bind(map.to_string());
+        qb.push_bind(map.site().to_string()).push(" AND map_id = ").push_bind(map.map().to_string());
         if let Some(([x, y, z], r)) = near {
             qb.push(" AND ST_3DDWithin(position, ST_MakePoint(")
                 .push_bind(x)
@@ -217,26 +190,20 @@ impl Store {
                 .push_bind(r)
                 .push(")");
         }
-        push_after(&mut qb, cursor.as_ref(), "create_time", &["id"]);
-        push_order(&mut qb, page, "create_time", &["id"]);
+        push_page(&mut qb, cursor.as_ref(), page);
         let rows = qb.build().fetch_all(&self.pool).await?;
         let rows = rows.iter().map(decode).collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(rows, page, |r| Cursor { create_time: r.create_time, keys: vec![r.id.clone()] }))
+        Ok(Page::from_rows(rows, page, |r| Cursor {
+            create_time: r.create_time,
+            keys: vec![r.name.anchor().to_string()],
+        }))
     }
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
     /// Returns the full anchor.
-    pub async fn update_anchor(
-        &self,
-        site: &str,
-        map: &str,
-        id: &str,
-        patch: &AnchorPatch,
-        expected_version: i64,
-    ) -> Result<AnchorRow> {
-        let p = patch.pose.clone().unwrap_or_else(|| Pose::identity("", ""));
+    pub async fn update_anchor(&self, name: &AnchorName, patch: &AnchorPatch, expected_version: i64) -> Result<AnchorRow> {
         let c = patch.camera.clone().unwrap_or_default();
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE anchors SET \
              pose_from_frame = CASE WHEN $4 THEN $5 ELSE pose_from_frame END, \
              pose_to_frame = CASE WHEN $4 THEN $6 ELSE pose_to_frame END, \
@@ -254,58 +221,38 @@ impl Store {
              version = version + 1, update_time = now() \
              WHERE site_id = $1 AND map_id = $2 AND id = $3 AND ($26 = 0 OR version = $26) RETURNING {}",
             cols(true)
-        )))
-        .bind(site)
-        .bind(map)
-        .bind(id)
-        .bind(patch.pose.is_some())
-        .bind(&p.from_frame)
-        .bind(&p.to_frame)
-        .bind(p.rotation[0])
-        .bind(p.rotation[1])
-        .bind(p.rotation[2])
-        .bind(p.rotation[3])
-        .bind(p.translation[0])
-        .bind(p.translation[1])
-        .bind(p.translation[2])
-        .bind(patch.camera.is_some())
-        .bind(c.fx)
-        .bind(c.fy)
-        .bind(c.cx)
-        .bind(c.cy)
-        .bind(c.width)
-        .bind(c.height)
-        .bind(c.distortion.map(|d| d.to_vec()))
-        .bind(patch.feature_type)
-        .bind(patch.keypoint_count)
-        .bind(patch.features.as_deref())
-        .bind(patch.global_descriptor.as_deref())
-        .bind(expected_version)
-        .fetch_optional(&self.pool)
-        .await?;
+        )));
+        let q = bind_key(q, name).bind(patch.pose.is_some());
+        let row = pose::bind(q, patch.pose.as_ref())
+            .bind(patch.camera.is_some())
+            .bind(c.fx)
+            .bind(c.fy)
+            .bind(c.cx)
+            .bind(c.cy)
+            .bind(c.width)
+            .bind(c.height)
+            .bind(c.distortion.map(|d| d.to_vec()))
+            .bind(patch.feature_type)
+            .bind(patch.keypoint_count)
+            .bind(patch.features.as_deref())
+            .bind(patch.global_descriptor.as_deref())
+            .bind(expected_version)
+            .fetch_optional(&self.pool)
+            .await?;
         match row {
             Some(row) => decode(&row),
-            None => Err(version_error(
-                &self.pool,
-                "SELECT version FROM anchors WHERE site_id = $1 AND map_id = $2 AND id = $3",
-                &[site, map, id],
-                "anchor",
-                anchor_name(site, map, id),
-            )
-            .await),
+            None => Err(version_error(&self.pool, VERSION, name).await),
         }
     }
 
     /// Deletes an anchor (and the alignment observations that used it).
-    pub async fn delete_anchor(&self, site: &str, map: &str, id: &str, expected_version: i64) -> Result<()> {
+    pub async fn delete_anchor(&self, name: &AnchorName, expected_version: i64) -> Result<()> {
         delete_versioned(
             &self.pool,
             "DELETE FROM anchors WHERE site_id = $1 AND map_id = $2 AND id = $3 AND ($4 = 0 OR version = $4)",
-            "SELECT version FROM anchors WHERE site_id = $1 AND map_id = $2 AND id = $3",
-            &[site, map, id],
+            VERSION,
+            name,
             expected_version,
-            "anchor",
-            anchor_name(site, map, id),
         )
         .await
     }

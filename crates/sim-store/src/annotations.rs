@@ -7,13 +7,13 @@
 //! use the n-D GiST index via `&&&` and refine exactly.
 
 use chrono::{DateTime, Utc};
+use sim_kit::names::{AnnotationName, ElementName, InSite, InspectionName, InspectionsParent, StructureName};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
 use crate::Store;
-use crate::db::{delete_versioned, push_after, push_order, version_error};
+use crate::db::{bind_key, delete_versioned, push_after, push_order, same_site, version_error};
 use crate::error::{Error, Result, insert_error};
-use crate::inspections::inspection_name;
 use crate::page::{Cursor, Page, PageRequest};
 use crate::wkb::{self, P3};
 
@@ -31,13 +31,11 @@ pub enum AnnotationGeometry {
 /// A stored annotation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnnotationRow {
-    pub site_id: String,
-    pub inspection_id: String,
-    pub id: String,
-    /// `(structure_id, element_id)` of the element, if any.
-    pub element: Option<(String, String)>,
+    pub name: AnnotationName,
+    /// The element (of the same site), if any.
+    pub element: Option<ElementName>,
     /// The structure of the inspection.
-    pub structure_id: String,
+    pub structure: StructureName,
     /// `sim.v1.DefectType` value.
     pub defect_type: i32,
     pub geometry: Option<AnnotationGeometry>,
@@ -52,10 +50,10 @@ pub struct AnnotationRow {
     pub update_time: DateTime<Utc>,
 }
 
-/// Fields of a new annotation.
+/// Fields of a new annotation; its element is in its site.
 #[derive(Debug, Clone, Default)]
 pub struct NewAnnotation {
-    pub element: Option<(String, String)>,
+    pub element: Option<ElementName>,
     pub defect_type: i32,
     pub geometry: Option<AnnotationGeometry>,
     pub area_m2: f64,
@@ -69,7 +67,7 @@ pub struct NewAnnotation {
 /// Changes to an annotation; `None` leaves a field unchanged.
 #[derive(Debug, Clone, Default)]
 pub struct AnnotationPatch {
-    pub element: Option<Option<(String, String)>>,
+    pub element: Option<Option<ElementName>>,
     pub defect_type: Option<i32>,
     pub geometry: Option<Option<AnnotationGeometry>>,
     pub area_m2: Option<f64>,
@@ -79,14 +77,12 @@ pub struct AnnotationPatch {
     pub notes: Option<String>,
 }
 
-/// Filters of [`Store::list_annotations`]; all given ones must hold.
+/// Filters of [`Store::list_annotations`]; all given ones must hold. Names
+/// are in the site listed.
 #[derive(Debug, Clone, Default)]
 pub struct AnnotationFilter {
-    /// One inspection, or every inspection of the site when `None`.
-    pub inspection_id: Option<String>,
-    pub structure_id: Option<String>,
-    /// `(structure_id, element_id)`.
-    pub element: Option<(String, String)>,
+    pub structure: Option<StructureName>,
+    pub element: Option<ElementName>,
     /// Any of these defect types; empty = all.
     pub defect_types: Vec<i32>,
     pub create_from: Option<DateTime<Utc>>,
@@ -103,10 +99,7 @@ const COLS: &str = "a.site_id, a.inspection_id, a.id, a.element_structure_id, a.
     a.area_m2, a.length_m, a.max_width_mm, a.condition_state, a.notes, a.author, a.version, a.create_time, a.update_time";
 const JOIN: &str = " JOIN inspections i ON i.site_id = a.site_id AND i.id = a.inspection_id";
 
-/// `sites/{site}/inspections/{inspection}/annotations/{annotation}`.
-pub fn annotation_name(site: &str, inspection: &str, id: &str) -> String {
-    format!("sites/{site}/inspections/{inspection}/annotations/{id}")
-}
+const VERSION: &str = "SELECT version FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3";
 
 fn p3(v: Option<Vec<f64>>) -> Result<P3> {
     match v.as_deref() {
@@ -137,14 +130,18 @@ fn decode(row: &PgRow) -> Result<AnnotationRow> {
             }
         }
     };
+    let name = AnnotationName::new(
+        row.try_get::<String, _>("site_id")?,
+        row.try_get::<String, _>("inspection_id")?,
+        row.try_get::<String, _>("id")?,
+    )?;
     let es: Option<String> = row.try_get("element_structure_id")?;
     let ei: Option<String> = row.try_get("element_id")?;
+    let site = name.site_name();
     Ok(AnnotationRow {
-        site_id: row.try_get("site_id")?,
-        inspection_id: row.try_get("inspection_id")?,
-        id: row.try_get("id")?,
-        element: es.zip(ei),
-        structure_id: row.try_get("structure_id")?,
+        element: es.zip(ei).map(|(s, e)| site.structure(s)?.element(e)).transpose()?,
+        structure: site.structure(row.try_get::<String, _>("structure_id")?)?,
+        name,
         defect_type: row.try_get("defect_type")?,
         geometry,
         area_m2: row.try_get("area_m2")?,
@@ -177,29 +174,25 @@ fn geom_cols(g: Option<&AnnotationGeometry>) -> GeomCols {
     }
 }
 
-fn fk_error(site: &str, inspection: &str, element: Option<&(String, String)>) -> impl Fn(&str) -> Error {
-    let (site, inspection) = (site.to_string(), inspection.to_string());
-    let element = element.map(|(s, e)| crate::structures::element_name(&site, s, e)).unwrap_or_default();
-    move |constraint: &str| {
-        if constraint == "annotations_element_fkey" {
-            Error::not_found("element", element.clone())
-        } else {
-            Error::not_found("inspection", inspection_name(&site, &inspection))
-        }
+fn fk_error(inspection: InspectionName, element: Option<ElementName>) -> impl Fn(&str) -> Error {
+    move |constraint: &str| match (constraint, &element) {
+        ("annotations_element_fkey", Some(e)) => Error::not_found("element", e),
+        ("annotations_element_fkey", None) => Error::not_found("element", ""),
+        _ => Error::not_found("inspection", &inspection),
     }
 }
 
 impl Store {
-    /// Creates annotation `id` of `site/inspection`; idempotent on `request_id`.
+    /// Creates annotation `name`; idempotent on `request_id`.
     pub async fn create_annotation(
         &self,
-        site: &str,
-        inspection: &str,
-        id: &str,
+        name: &AnnotationName,
         new: &NewAnnotation,
         request_id: Option<&str>,
     ) -> Result<AnnotationRow> {
-        let name = annotation_name(site, inspection, id);
+        if let Some(e) = &new.element {
+            same_site(name, "element", e)?;
+        }
         let (kind, frame, wkb, bmin, bmax) = geom_cols(new.geometry.as_ref());
         let sql = format!(
             "WITH a AS (INSERT INTO annotations (site_id, inspection_id, id, element_structure_id, element_id, \
@@ -208,12 +201,9 @@ impl Store {
              ST_GeomFromWKB($9, 0), $10, $11, $12, $13, $14, $15, $16, $17, $18) \
              ON CONFLICT (site_id, inspection_id, request_id) DO NOTHING RETURNING *) SELECT {COLS} FROM a{JOIN}"
         );
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(site)
-            .bind(inspection)
-            .bind(id)
-            .bind(new.element.as_ref().map(|e| e.0.clone()))
-            .bind(new.element.as_ref().map(|e| e.1.clone()))
+        let row = bind_key(sqlx::query(sqlx::AssertSqlSafe(sql)), name)
+            .bind(new.element.as_ref().map(|e| e.structure().to_string()))
+            .bind(new.element.as_ref().map(|e| e.element().to_string()))
             .bind(new.defect_type)
             .bind(kind)
             .bind(frame)
@@ -229,7 +219,7 @@ impl Store {
             .bind(request_id)
             .fetch_optional(&self.pool)
             .await
-            .map_err(|e| insert_error(e, "annotation", &name, fk_error(site, inspection, new.element.as_ref())))?;
+            .map_err(|e| insert_error(e, "annotation", name, fk_error(name.inspection_name(), new.element.clone())))?;
         if let Some(row) = row {
             return decode(&row);
         }
@@ -237,8 +227,8 @@ impl Store {
             "SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = $1 AND a.inspection_id = $2 AND a.request_id = $3"
         );
         let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(site)
-            .bind(inspection)
+            .bind(name.site())
+            .bind(name.inspection())
             .bind(request_id)
             .fetch_optional(&self.pool)
             .await?
@@ -246,41 +236,41 @@ impl Store {
         decode(&row)
     }
 
-    /// The annotation `site/inspection/id`.
-    pub async fn get_annotation(&self, site: &str, inspection: &str, id: &str) -> Result<AnnotationRow> {
+    /// The annotation `name`.
+    pub async fn get_annotation(&self, name: &AnnotationName) -> Result<AnnotationRow> {
         let sql = format!(
             "SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = $1 AND a.inspection_id = $2 AND a.id = $3"
         );
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(site)
-            .bind(inspection)
-            .bind(id)
+        let row = bind_key(sqlx::query(sqlx::AssertSqlSafe(sql)), name)
             .fetch_optional(&self.pool)
             .await?
-            .ok_or_else(|| Error::not_found("annotation", annotation_name(site, inspection, id)))?;
+            .ok_or_else(|| Error::not_found("annotation", name))?;
         decode(&row)
     }
 
-    /// Lists annotations of `site` matching `filter`, ordered by
+    /// Lists the annotations of one inspection or of every inspection of a
+    /// site (`parent`) matching `filter`, ordered by
     /// `(create_time, inspection_id, id)`.
     pub async fn list_annotations(
         &self,
-        site: &str,
+        parent: &InspectionsParent,
         filter: &AnnotationFilter,
         page: &PageRequest,
     ) -> Result<Page<AnnotationRow>> {
         let cursor = page.cursor(2)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {COLS} FROM annotations a{JOIN} WHERE a.site_id = "));
-        qb.push_bind(site.to_string());
-        if let Some(i) = &filter.inspection_id {
-            qb.push(" AND a.inspection_id = ").push_bind(i.clone());
+        qb.push_bind(parent.site_id().to_string());
+        if let Some(i) = parent.inspection() {
+            qb.push(" AND a.inspection_id = ").push_bind(i.inspection().to_string());
         }
-        if let Some(s) = &filter.structure_id {
-            qb.push(" AND i.structure_id = ").push_bind(s.clone());
+        if let Some(s) = &filter.structure {
+            same_site(parent, "structure", s)?;
+            qb.push(" AND i.structure_id = ").push_bind(s.structure().to_string());
         }
-        if let Some((s, e)) = &filter.element {
-            qb.push(" AND a.element_structure_id = ").push_bind(s.clone());
-            qb.push(" AND a.element_id = ").push_bind(e.clone());
+        if let Some(e) = &filter.element {
+            same_site(parent, "element", e)?;
+            qb.push(" AND a.element_structure_id = ").push_bind(e.structure().to_string());
+            qb.push(" AND a.element_id = ").push_bind(e.element().to_string());
         }
         if !filter.defect_types.is_empty() {
             qb.push(" AND a.defect_type = ANY(").push_bind(filter.defect_types.clone()).push(")");
@@ -357,20 +347,20 @@ impl Store {
         let rows = rows.iter().map(decode).collect::<Result<Vec<_>>>()?;
         Ok(Page::from_rows(rows, page, |r| Cursor {
             create_time: r.create_time,
-            keys: vec![r.inspection_id.clone(), r.id.clone()],
+            keys: vec![r.name.inspection().to_string(), r.name.annotation().to_string()],
         }))
     }
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
     pub async fn update_annotation(
         &self,
-        site: &str,
-        inspection: &str,
-        id: &str,
+        name: &AnnotationName,
         patch: &AnnotationPatch,
         expected_version: i64,
     ) -> Result<AnnotationRow> {
-        let name = annotation_name(site, inspection, id);
+        if let Some(Some(e)) = &patch.element {
+            same_site(name, "element", e)?;
+        }
         let (kind, frame, wkb, bmin, bmax) = geom_cols(patch.geometry.as_ref().and_then(Option::as_ref));
         let element = patch.element.clone().flatten();
         let sql = format!(
@@ -389,13 +379,10 @@ impl Store {
              WHERE site_id = $1 AND inspection_id = $2 AND id = $3 AND ($19 = 0 OR version = $19) RETURNING *) \
              SELECT {COLS} FROM a{JOIN}"
         );
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(site)
-            .bind(inspection)
-            .bind(id)
+        let row = bind_key(sqlx::query(sqlx::AssertSqlSafe(sql)), name)
             .bind(patch.element.is_some())
-            .bind(element.as_ref().map(|e| e.0.clone()))
-            .bind(element.as_ref().map(|e| e.1.clone()))
+            .bind(element.as_ref().map(|e| e.structure().to_string()))
+            .bind(element.as_ref().map(|e| e.element().to_string()))
             .bind(patch.defect_type)
             .bind(patch.geometry.is_some())
             .bind(kind)
@@ -411,30 +398,21 @@ impl Store {
             .bind(expected_version)
             .fetch_optional(&self.pool)
             .await
-            .map_err(|e| insert_error(e, "annotation", &name, fk_error(site, inspection, element.as_ref())))?;
+            .map_err(|e| insert_error(e, "annotation", name, fk_error(name.inspection_name(), element)))?;
         match row {
             Some(row) => decode(&row),
-            None => Err(version_error(
-                &self.pool,
-                "SELECT version FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3",
-                &[site, inspection, id],
-                "annotation",
-                name,
-            )
-            .await),
+            None => Err(version_error(&self.pool, VERSION, name).await),
         }
     }
 
     /// Deletes an annotation.
-    pub async fn delete_annotation(&self, site: &str, inspection: &str, id: &str, expected_version: i64) -> Result<()> {
+    pub async fn delete_annotation(&self, name: &AnnotationName, expected_version: i64) -> Result<()> {
         delete_versioned(
             &self.pool,
             "DELETE FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3 AND ($4 = 0 OR version = $4)",
-            "SELECT version FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3",
-            &[site, inspection, id],
+            VERSION,
+            name,
             expected_version,
-            "annotation",
-            annotation_name(site, inspection, id),
         )
         .await
     }

@@ -34,8 +34,8 @@ pub enum Error {
 
 impl Error {
     /// Shorthand for [`Error::NotFound`].
-    pub fn not_found(kind: &'static str, name: impl Into<String>) -> Error {
-        Error::NotFound { kind, name: name.into() }
+    pub fn not_found(kind: &'static str, name: impl std::fmt::Display) -> Error {
+        Error::NotFound { kind, name: name.to_string() }
     }
 
     /// Shorthand for [`Error::InvalidArgument`].
@@ -49,6 +49,14 @@ impl Error {
     }
 }
 
+/// A stored id that is not a valid resource id: the row was not written by
+/// this store.
+impl From<sim_kit::names::NameError> for Error {
+    fn from(e: sim_kit::names::NameError) -> Self {
+        Error::Corrupt(format!("stored name: {e}"))
+    }
+}
+
 impl From<std::io::Error> for Error {
     fn from(e: std::io::Error) -> Self {
         Error::Object(e.to_string())
@@ -57,16 +65,21 @@ impl From<std::io::Error> for Error {
 
 /// NotFound if the row is absent, otherwise Conflict with its version: what a
 /// conditional UPDATE/DELETE that touched no row means.
-pub(crate) fn missing_or_conflict(current: Option<i64>, kind: &'static str, name: String) -> Error {
+pub(crate) fn missing_or_conflict(current: Option<i64>, kind: &'static str, name: impl std::fmt::Display) -> Error {
     match current {
         Some(current_version) => Error::Conflict { current_version },
-        None => Error::NotFound { kind, name },
+        None => Error::not_found(kind, name),
     }
 }
 
 /// Maps an INSERT failure: unique violations become AlreadyExists, foreign-key
 /// violations go through `fk` (given the constraint name), the rest stay Database.
-pub(crate) fn insert_error(e: sqlx::Error, kind: &'static str, name: &str, fk: impl Fn(&str) -> Error) -> Error {
+pub(crate) fn insert_error(
+    e: sqlx::Error,
+    kind: &'static str,
+    name: impl std::fmt::Display,
+    fk: impl Fn(&str) -> Error,
+) -> Error {
     if let sqlx::Error::Database(db) = &e {
         match db.code().as_deref() {
             Some("23505") => return Error::AlreadyExists { kind, name: name.to_string() },

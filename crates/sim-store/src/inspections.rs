@@ -1,21 +1,22 @@
 //! Inspections `sites/{site}/inspections/{inspection}`.
 
 use chrono::{DateTime, Utc};
+use sim_kit::names::{InSite, InspectionName, MapName, SiteName, StructureName};
+use sqlx::Row;
+use sqlx::postgres::PgRow;
 
 use crate::Store;
-use crate::db::{delete_versioned, push_after, push_order, version_error};
+use crate::db::{bind_key, delete_versioned, push_page, same_site, version_error};
 use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
-use crate::structures::structure_name;
 
 /// A stored inspection.
-#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct InspectionRow {
-    pub site_id: String,
-    pub id: String,
-    pub structure_id: String,
+    pub name: InspectionName,
+    pub structure: StructureName,
     /// Map (in the same site) whose frame the annotations use.
-    pub map_id: Option<String>,
+    pub map: Option<MapName>,
     pub display_name: String,
     pub description: String,
     /// `sim.v1.InspectionState` value.
@@ -27,11 +28,11 @@ pub struct InspectionRow {
     pub update_time: DateTime<Utc>,
 }
 
-/// Fields of a new inspection.
-#[derive(Debug, Clone, Default)]
+/// Fields of a new inspection; its structure and map are in its site.
+#[derive(Debug, Clone)]
 pub struct NewInspection {
-    pub structure_id: String,
-    pub map_id: Option<String>,
+    pub structure: StructureName,
+    pub map: Option<MapName>,
     pub display_name: String,
     pub description: String,
     pub state: i32,
@@ -43,8 +44,8 @@ pub struct NewInspection {
 /// clears an optional one.
 #[derive(Debug, Clone, Default)]
 pub struct InspectionPatch {
-    pub structure_id: Option<String>,
-    pub map_id: Option<Option<String>>,
+    pub structure: Option<StructureName>,
+    pub map: Option<Option<MapName>>,
     pub display_name: Option<String>,
     pub description: Option<String>,
     pub state: Option<i32>,
@@ -55,7 +56,7 @@ pub struct InspectionPatch {
 /// Filters of [`Store::list_inspections`].
 #[derive(Debug, Clone, Default)]
 pub struct InspectionFilter {
-    pub structure_id: Option<String>,
+    pub structure: Option<StructureName>,
     /// `start_time >= start_from`.
     pub start_from: Option<DateTime<Utc>>,
     /// `start_time < start_until`.
@@ -64,89 +65,110 @@ pub struct InspectionFilter {
 
 const COLS: &str = "site_id, id, structure_id, map_id, display_name, description, state, start_time, end_time, \
                     version, create_time, update_time";
+const VERSION: &str = "SELECT version FROM inspections WHERE site_id = $1 AND id = $2";
 
-/// `sites/{site}/inspections/{inspection}`.
-pub fn inspection_name(site: &str, id: &str) -> String {
-    format!("sites/{site}/inspections/{id}")
+fn decode(row: &PgRow) -> Result<InspectionRow> {
+    let name = InspectionName::new(row.try_get::<String, _>("site_id")?, row.try_get::<String, _>("id")?)?;
+    let site = name.site_name();
+    Ok(InspectionRow {
+        structure: site.structure(row.try_get::<String, _>("structure_id")?)?,
+        map: row.try_get::<Option<String>, _>("map_id")?.map(|m| site.map(m)).transpose()?,
+        name,
+        display_name: row.try_get("display_name")?,
+        description: row.try_get("description")?,
+        state: row.try_get("state")?,
+        start_time: row.try_get("start_time")?,
+        end_time: row.try_get("end_time")?,
+        version: row.try_get("version")?,
+        create_time: row.try_get("create_time")?,
+        update_time: row.try_get("update_time")?,
+    })
 }
 
-fn fk_error(site: &str, structure: &str, map: Option<&str>) -> impl Fn(&str) -> Error {
-    let (site, structure, map) = (site.to_string(), structure.to_string(), map.unwrap_or("").to_string());
-    move |constraint: &str| match constraint {
-        "inspections_structure_fkey" => Error::not_found("structure", structure_name(&site, &structure)),
-        "inspections_map_fkey" => Error::not_found("map", format!("sites/{site}/maps/{map}")),
-        _ => Error::not_found("site", format!("sites/{site}")),
+/// What a foreign-key violation of an insert or update means.
+fn fk_error(site: SiteName, structure: Option<StructureName>, map: Option<MapName>) -> impl Fn(&str) -> Error {
+    move |constraint: &str| match (constraint, &structure, &map) {
+        ("inspections_structure_fkey", Some(s), _) => Error::not_found("structure", s),
+        ("inspections_map_fkey", _, Some(m)) => Error::not_found("map", m),
+        _ => Error::not_found("site", &site),
     }
 }
 
 impl Store {
-    /// Creates inspection `id` in `site`; idempotent on `request_id`.
+    /// Creates inspection `name`; idempotent on `request_id`.
     pub async fn create_inspection(
         &self,
-        site: &str,
-        id: &str,
+        name: &InspectionName,
         new: &NewInspection,
         request_id: Option<&str>,
     ) -> Result<InspectionRow> {
-        let name = inspection_name(site, id);
-        let row = sqlx::query_as::<_, InspectionRow>(
+        same_site(name, "structure", &new.structure)?;
+        if let Some(m) = &new.map {
+            same_site(name, "map", m)?;
+        }
+        let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO inspections (site_id, id, structure_id, map_id, display_name, description, state, \
              start_time, end_time, request_id) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) \
-             ON CONFLICT (site_id, request_id) DO NOTHING RETURNING site_id, id, structure_id, map_id, display_name, \
-             description, state, start_time, end_time, version, create_time, update_time",
-        )
-        .bind(site)
-        .bind(id)
-        .bind(&new.structure_id)
-        .bind(new.map_id.as_deref())
-        .bind(&new.display_name)
-        .bind(&new.description)
-        .bind(new.state)
-        .bind(new.start_time)
-        .bind(new.end_time)
-        .bind(request_id)
-        .fetch_optional(&self.pool)
-        .await
-        .map_err(|e| insert_error(e, "inspection", &name, fk_error(site, &new.structure_id, new.map_id.as_deref())))?;
-        match row {
-            Some(r) => Ok(r),
-            None => sqlx::query_as(
-                "SELECT site_id, id, structure_id, map_id, display_name, description, state, start_time, end_time, \
-                 version, create_time, update_time FROM inspections WHERE site_id = $1 AND request_id = $2",
-            )
-            .bind(site)
+             ON CONFLICT (site_id, request_id) DO NOTHING RETURNING {COLS}"
+        )));
+        let row = bind_key(q, name)
+            .bind(new.structure.structure())
+            .bind(new.map.as_ref().map(|m| m.map().to_string()))
+            .bind(&new.display_name)
+            .bind(&new.description)
+            .bind(new.state)
+            .bind(new.start_time)
+            .bind(new.end_time)
+            .bind(request_id)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| {
+                insert_error(e, "inspection", name, fk_error(name.site_name(), Some(new.structure.clone()), new.map.clone()))
+            })?;
+        let row = match row {
+            Some(r) => r,
+            None => sqlx::query(sqlx::AssertSqlSafe(format!(
+                "SELECT {COLS} FROM inspections WHERE site_id = $1 AND request_id = $2"
+            )))
+            .bind(name.site())
             .bind(request_id)
             .fetch_optional(&self.pool)
             .await?
-            .ok_or_else(|| Error::not_found("inspection", name)),
-        }
+            .ok_or_else(|| Error::not_found("inspection", name))?,
+        };
+        decode(&row)
     }
 
-    /// The inspection `site/id`.
-    pub async fn get_inspection(&self, site: &str, id: &str) -> Result<InspectionRow> {
-        sqlx::query_as(
-            "SELECT site_id, id, structure_id, map_id, display_name, description, state, start_time, end_time, \
-             version, create_time, update_time FROM inspections WHERE site_id = $1 AND id = $2",
-        )
-        .bind(site)
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?
-        .ok_or_else(|| Error::not_found("inspection", inspection_name(site, id)))
+    /// The inspection `name`.
+    pub async fn get_inspection(&self, name: &InspectionName) -> Result<InspectionRow> {
+        let q = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM inspections WHERE site_id = $1 AND id = $2")));
+        let row =
+            bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("inspection", name))?;
+        decode(&row)
+    }
+
+    /// The frame annotations of inspection `name` must use: its map's, if it
+    /// has a map.
+    pub async fn inspection_frame(&self, name: &InspectionName) -> Result<Option<String>> {
+        match self.get_inspection(name).await?.map {
+            Some(m) => Ok(Some(self.map_frame(&m).await?)),
+            None => Ok(None),
+        }
     }
 
     /// Lists the inspections of `site` matching `filter`.
     pub async fn list_inspections(
         &self,
-        site: &str,
+        site: &SiteName,
         filter: &InspectionFilter,
         page: &PageRequest,
     ) -> Result<Page<InspectionRow>> {
         let cursor = page.cursor(1)?;
         let mut qb = sqlx::QueryBuilder::new(format!("SELECT {COLS} FROM inspections WHERE site_id = "));
-        qb.push_bind(site.to_string());
-        if let Some(s) = &filter.structure_id {
-            qb.push(" AND structure_id = ").push_bind(s.clone());
+        qb.push_bind(site.site().to_string());
+        if let Some(s) = &filter.structure {
+            same_site(site, "structure", s)?;
+            qb.push(" AND structure_id = ").push_bind(s.structure().to_string());
         }
         if let Some(t) = filter.start_from {
             qb.push(" AND start_time >= ").push_bind(t);
@@ -154,23 +176,30 @@ impl Store {
         if let Some(t) = filter.start_until {
             qb.push(" AND start_time < ").push_bind(t);
         }
-        push_after(&mut qb, cursor.as_ref(), "create_time", &["id"]);
-        push_order(&mut qb, page, "create_time", &["id"]);
-        let rows = qb.build_query_as::<InspectionRow>().fetch_all(&self.pool).await?;
-        Ok(Page::from_rows(rows, page, |r| Cursor { create_time: r.create_time, keys: vec![r.id.clone()] }))
+        push_page(&mut qb, cursor.as_ref(), page);
+        let rows = qb.build().fetch_all(&self.pool).await?;
+        let rows = rows.iter().map(decode).collect::<Result<Vec<_>>>()?;
+        Ok(Page::from_rows(rows, page, |r| Cursor {
+            create_time: r.create_time,
+            keys: vec![r.name.inspection().to_string()],
+        }))
     }
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
     pub async fn update_inspection(
         &self,
-        site: &str,
-        id: &str,
+        name: &InspectionName,
         patch: &InspectionPatch,
         expected_version: i64,
     ) -> Result<InspectionRow> {
-        let structure = patch.structure_id.clone().unwrap_or_default();
-        let map = patch.map_id.clone().flatten();
-        let row = sqlx::query_as::<_, InspectionRow>(
+        if let Some(s) = &patch.structure {
+            same_site(name, "structure", s)?;
+        }
+        if let Some(Some(m)) = &patch.map {
+            same_site(name, "map", m)?;
+        }
+        let map = patch.map.clone().flatten();
+        let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE inspections SET structure_id = COALESCE($3, structure_id), \
              map_id = CASE WHEN $4 THEN $5 ELSE map_id END, \
              display_name = COALESCE($6, display_name), description = COALESCE($7, description), \
@@ -178,51 +207,37 @@ impl Store {
              start_time = CASE WHEN $9 THEN $10 ELSE start_time END, \
              end_time = CASE WHEN $11 THEN $12 ELSE end_time END, \
              version = version + 1, update_time = now() \
-             WHERE site_id = $1 AND id = $2 AND ($13 = 0 OR version = $13) \
-             RETURNING site_id, id, structure_id, map_id, display_name, description, state, start_time, end_time, \
-             version, create_time, update_time",
-        )
-        .bind(site)
-        .bind(id)
-        .bind(patch.structure_id.as_deref())
-        .bind(patch.map_id.is_some())
-        .bind(map.as_deref())
-        .bind(patch.display_name.as_deref())
-        .bind(patch.description.as_deref())
-        .bind(patch.state)
-        .bind(patch.start_time.is_some())
-        .bind(patch.start_time.flatten())
-        .bind(patch.end_time.is_some())
-        .bind(patch.end_time.flatten())
-        .bind(expected_version)
-        .fetch_optional(&self.pool)
-        .await
-        .map_err(|e| {
-            insert_error(e, "inspection", &inspection_name(site, id), fk_error(site, &structure, map.as_deref()))
-        })?;
+             WHERE site_id = $1 AND id = $2 AND ($13 = 0 OR version = $13) RETURNING {COLS}"
+        )));
+        let row = bind_key(q, name)
+            .bind(patch.structure.as_ref().map(|s| s.structure().to_string()))
+            .bind(patch.map.is_some())
+            .bind(map.as_ref().map(|m| m.map().to_string()))
+            .bind(patch.display_name.as_deref())
+            .bind(patch.description.as_deref())
+            .bind(patch.state)
+            .bind(patch.start_time.is_some())
+            .bind(patch.start_time.flatten())
+            .bind(patch.end_time.is_some())
+            .bind(patch.end_time.flatten())
+            .bind(expected_version)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| insert_error(e, "inspection", name, fk_error(name.site_name(), patch.structure.clone(), map)))?;
         match row {
-            Some(r) => Ok(r),
-            None => Err(version_error(
-                &self.pool,
-                "SELECT version FROM inspections WHERE site_id = $1 AND id = $2",
-                &[site, id],
-                "inspection",
-                inspection_name(site, id),
-            )
-            .await),
+            Some(r) => decode(&r),
+            None => Err(version_error(&self.pool, VERSION, name).await),
         }
     }
 
     /// Deletes an inspection and its annotations.
-    pub async fn delete_inspection(&self, site: &str, id: &str, expected_version: i64) -> Result<()> {
+    pub async fn delete_inspection(&self, name: &InspectionName, expected_version: i64) -> Result<()> {
         delete_versioned(
             &self.pool,
             "DELETE FROM inspections WHERE site_id = $1 AND id = $2 AND ($3 = 0 OR version = $3)",
-            "SELECT version FROM inspections WHERE site_id = $1 AND id = $2",
-            &[site, id],
+            VERSION,
+            name,
             expected_version,
-            "inspection",
-            inspection_name(site, id),
         )
         .await
     }

@@ -2,8 +2,10 @@
 //!
 //! [`Store`] holds a connection pool and an [`Objects`] backend. Repository
 //! functions are grouped per resource (`impl Store` blocks in [`sites`],
-//! [`structures`], [`maps`], ...), take and return plain row types (no protobuf),
-//! and report failures as a typed [`Error`].
+//! [`structures`], [`maps`], ...), take the resource's typed name
+//! ([`sim_kit::names`]: `get_map(&MapName)`), return plain row types that carry
+//! typed names (no protobuf; poses are [`NamedTransform`]s), and report
+//! failures as a typed [`Error`].
 //!
 //! Conventions shared by every repository:
 //! - creates take an optional `request_id`; a retry with the same one (under the
@@ -18,6 +20,7 @@
 
 pub mod alignments;
 pub mod anchors;
+pub mod assets;
 pub mod annotations;
 mod db;
 pub mod error;
@@ -26,7 +29,7 @@ pub mod maps;
 pub mod objects;
 pub mod page;
 pub mod panoramas;
-pub mod pose;
+mod pose;
 pub mod sites;
 pub mod structures;
 pub mod testing;
@@ -40,7 +43,7 @@ use sqlx::postgres::{PgPool, PgPoolOptions};
 pub use error::{Error, Result};
 pub use objects::{LocalObjects, ObjectWriter, Objects};
 pub use page::{Page, PageRequest};
-pub use pose::Pose;
+pub use sim_geometry::NamedTransform;
 
 /// The embedded migrations of `migrations/`.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");

@@ -1,12 +1,13 @@
 //! Sites: `sites/{site}`.
 
 use chrono::{DateTime, Utc};
+use sim_kit::names::SiteName;
 use sqlx::Row;
 use sqlx::postgres::PgRow;
 
 use crate::Store;
-use crate::db::{push_after, push_order};
-use crate::error::{Error, Result, insert_error, missing_or_conflict};
+use crate::db::{push_page, version_error};
+use crate::error::{Error, Result, insert_error};
 use crate::page::{Cursor, Page, PageRequest};
 
 /// A WGS 84 position.
@@ -19,7 +20,7 @@ pub struct LatLng {
 /// A stored site.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SiteRow {
-    pub id: String,
+    pub name: SiteName,
     pub display_name: String,
     pub description: String,
     pub location: Option<LatLng>,
@@ -52,11 +53,11 @@ macro_rules! cols {
     };
 }
 
-fn decode(row: &PgRow) -> Result<SiteRow, sqlx::Error> {
+fn decode(row: &PgRow) -> Result<SiteRow> {
     let lat: Option<f64> = row.try_get("lat")?;
     let lng: Option<f64> = row.try_get("lng")?;
     Ok(SiteRow {
-        id: row.try_get("id")?,
+        name: SiteName::new(row.try_get::<String, _>("id")?)?,
         display_name: row.try_get("display_name")?,
         description: row.try_get("description")?,
         location: lat.zip(lng).map(|(latitude, longitude)| LatLng { latitude, longitude }),
@@ -66,20 +67,16 @@ fn decode(row: &PgRow) -> Result<SiteRow, sqlx::Error> {
     })
 }
 
-fn name(id: &str) -> String {
-    format!("sites/{id}")
-}
-
 impl Store {
-    /// Creates site `id`; idempotent on `request_id`.
-    pub async fn create_site(&self, id: &str, new: &NewSite, request_id: Option<&str>) -> Result<SiteRow> {
+    /// Creates site `name`; idempotent on `request_id`.
+    pub async fn create_site(&self, name: &SiteName, new: &NewSite, request_id: Option<&str>) -> Result<SiteRow> {
         let row = sqlx::query(concat!(
             "INSERT INTO sites (id, display_name, description, location, request_id) VALUES ($1, $2, $3, \
              CASE WHEN $4::float8 IS NULL THEN NULL ELSE ST_SetSRID(ST_MakePoint($5::float8, $4::float8), 4326)::geography END, $6) \
              ON CONFLICT (request_id) DO NOTHING RETURNING ",
             cols!()
         ))
-        .bind(id)
+        .bind(name.site())
         .bind(&new.display_name)
         .bind(&new.description)
         .bind(new.location.map(|l| l.latitude))
@@ -87,26 +84,26 @@ impl Store {
         .bind(request_id)
         .fetch_optional(&self.pool)
         .await
-        .map_err(|e| insert_error(e, "site", &name(id), |_| Error::invalid("site: invalid reference")))?;
+        .map_err(|e| insert_error(e, "site", &name.to_string(), |_| Error::invalid("site: invalid reference")))?;
         if let Some(row) = row {
-            return Ok(decode(&row)?);
+            return decode(&row);
         }
         let row = sqlx::query(concat!("SELECT ", cols!(), " FROM sites WHERE request_id = $1"))
             .bind(request_id)
             .fetch_optional(&self.pool)
             .await?
-            .ok_or_else(|| Error::not_found("site", name(id)))?;
-        Ok(decode(&row)?)
+            .ok_or_else(|| Error::not_found("site", name))?;
+        decode(&row)
     }
 
-    /// The site `id`.
-    pub async fn get_site(&self, id: &str) -> Result<SiteRow> {
+    /// The site `name`.
+    pub async fn get_site(&self, name: &SiteName) -> Result<SiteRow> {
         let row = sqlx::query(concat!("SELECT ", cols!(), " FROM sites WHERE id = $1"))
-            .bind(id)
+            .bind(name.site())
             .fetch_optional(&self.pool)
             .await?
-            .ok_or_else(|| Error::not_found("site", name(id)))?;
-        Ok(decode(&row)?)
+            .ok_or_else(|| Error::not_found("site", name))?;
+        decode(&row)
     }
 
     /// Lists sites, all of them (`only = None`) or those with the given ids.
@@ -116,15 +113,14 @@ impl Store {
         if let Some(ids) = only {
             qb.push(" AND id = ANY(").push_bind(ids.to_vec()).push(")");
         }
-        push_after(&mut qb, cursor.as_ref(), "create_time", &["id"]);
-        push_order(&mut qb, page, "create_time", &["id"]);
+        push_page(&mut qb, cursor.as_ref(), page);
         let rows = qb.build().fetch_all(&self.pool).await?;
-        let rows = rows.iter().map(decode).collect::<Result<Vec<_>, _>>()?;
-        Ok(Page::from_rows(rows, page, |r| Cursor { create_time: r.create_time, keys: vec![r.id.clone()] }))
+        let rows = rows.iter().map(decode).collect::<Result<Vec<_>>>()?;
+        Ok(Page::from_rows(rows, page, |r| Cursor { create_time: r.create_time, keys: vec![r.name.site().to_string()] }))
     }
 
-    /// Applies `patch` to site `id` if its version is `expected_version` (0 = any).
-    pub async fn update_site(&self, id: &str, patch: &SitePatch, expected_version: i64) -> Result<SiteRow> {
+    /// Applies `patch` to site `name` if its version is `expected_version` (0 = any).
+    pub async fn update_site(&self, name: &SiteName, patch: &SitePatch, expected_version: i64) -> Result<SiteRow> {
         let loc = patch.location.flatten();
         let row = sqlx::query(concat!(
             "UPDATE sites SET display_name = COALESCE($2, display_name), description = COALESCE($3, description), \
@@ -134,7 +130,7 @@ impl Store {
              WHERE id = $1 AND ($7 = 0 OR version = $7) RETURNING ",
             cols!()
         ))
-        .bind(id)
+        .bind(name.site())
         .bind(patch.display_name.as_deref())
         .bind(patch.description.as_deref())
         .bind(patch.location.is_some())
@@ -144,24 +140,18 @@ impl Store {
         .fetch_optional(&self.pool)
         .await?;
         match row {
-            Some(row) => Ok(decode(&row)?),
-            None => Err(self.site_version_error(id).await),
+            Some(row) => decode(&row),
+            None => Err(self.site_version_error(name).await),
         }
     }
 
-    async fn site_version_error(&self, id: &str) -> Error {
-        match sqlx::query_scalar::<_, i64>("SELECT version FROM sites WHERE id = $1")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await
-        {
-            Ok(v) => missing_or_conflict(v, "site", name(id)),
-            Err(e) => e.into(),
-        }
+    async fn site_version_error(&self, name: &SiteName) -> Error {
+        version_error(&self.pool, "SELECT version FROM sites WHERE id = $1", name).await
     }
 
-    /// Deletes site `id` and everything in it (structures, maps, assets, ...).
-    pub async fn delete_site(&self, id: &str, expected_version: i64) -> Result<()> {
+    /// Deletes site `name` and everything in it (structures, maps, assets, ...).
+    pub async fn delete_site(&self, name: &SiteName, expected_version: i64) -> Result<()> {
+        let id = name.site();
         let mut tx = self.pool.begin().await?;
         let keys: Vec<String> = sqlx::query_scalar("SELECT object_key FROM map_assets WHERE site_id = $1")
             .bind(id)
@@ -174,7 +164,7 @@ impl Store {
             .await?;
         if done.rows_affected() == 0 {
             drop(tx);
-            return Err(self.site_version_error(id).await);
+            return Err(self.site_version_error(name).await);
         }
         tx.commit().await?;
         crate::db::delete_objects(self.objects.as_ref(), keys).await;

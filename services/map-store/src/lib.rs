@@ -1,20 +1,18 @@
 //! Map store gRPC service: a thin layer over [`sim_store`] implementing
 //! `sim.v1.MapStoreService`.
 //!
-//! Every RPC verifies the signed principal, parses resource names, checks the
-//! site against the principal, validates the payload, then calls one store
-//! function. Errors map to gRPC codes in [`error`].
+//! Every RPC verifies the signed principal, then [`validate`]s its request
+//! into a typed value (names parsed, the caller's site checked, the payload
+//! checked), calls one store function and converts the row ([`wire`]).
+//! Errors map to gRPC codes in [`error`], once.
 
 pub mod error;
 
-mod alignments;
-mod anchors;
-mod conv;
-mod inspections;
-mod maps;
+mod assets;
+mod handlers;
 mod service;
-mod sites;
-mod util;
+mod validate;
+mod wire;
 
 use std::sync::Arc;
 
@@ -47,14 +45,21 @@ pub struct Config {
 
 /// State shared by all RPC handlers.
 #[derive(Debug)]
-pub(crate) struct Svc {
-    pub(crate) store: Store,
-    pub(crate) verifier: Verifier,
+struct Svc {
+    store: Store,
+    verifier: Verifier,
 }
 
 /// The `MapStoreService` implementation. Cheap to clone.
 #[derive(Debug, Clone)]
 pub struct MapStore(Arc<Svc>);
+
+impl Svc {
+    /// The verified caller of `req`.
+    fn caller<T>(&self, req: &tonic::Request<T>) -> Result<sim_kit::Principal, Error> {
+        Ok(self.verifier.principal(req)?)
+    }
+}
 
 impl MapStore {
     /// A service over `store`, trusting principals signed for `verifier`.

@@ -74,6 +74,8 @@ async fn sites_structures_elements() {
         c.update_site(pb::UpdateSiteRequest { site: Some(s.clone()), update_mask: None }).await.expect_err("stale");
     assert_eq!(stale.code(), Code::Aborted);
     assert_eq!(stale.message(), "version conflict: current version 2");
+    let current = stale.metadata().get(sim_kit::service_error::CURRENT_VERSION_HEADER).and_then(|v| v.to_str().ok());
+    assert_eq!(current, Some("2"), "the stored version travels as metadata too");
     assert_eq!(
         code(
             c.update_site(pb::UpdateSiteRequest {

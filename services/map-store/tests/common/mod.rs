@@ -4,42 +4,18 @@
 
 use std::net::SocketAddr;
 
+use sim_client::Sign;
 use sim_kit::principal::Verifier;
 use sim_kit::{CancellationToken, Principal, Role, ServeOptions};
 use sim_proto::v1 as pb;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
 use sim_store::testing::TestDb;
-use tonic::metadata::{MetadataKey, MetadataValue};
-use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
 pub const SECRET: &[u8] = b"test-internal-secret";
 
-pub type Client = MapStoreServiceClient<InterceptedService<Channel, Signer>>;
-
-/// Signs `principal` into every request (as the gateway does).
-#[derive(Clone)]
-pub struct Signer {
-    principal: Option<Principal>,
-}
-
-impl Interceptor for Signer {
-    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
-        if let Some(p) = &self.principal {
-            let mut h = http::HeaderMap::new();
-            p.sign_into(SECRET, &mut h);
-            for (k, v) in h.iter() {
-                if let (Ok(k), Ok(v)) =
-                    (MetadataKey::from_bytes(k.as_str().as_bytes()), MetadataValue::try_from(v.as_bytes()))
-                {
-                    req.metadata_mut().insert(k, v);
-                }
-            }
-        }
-        Ok(req)
-    }
-}
+pub type Client = MapStoreServiceClient<InterceptedService<Channel, Sign>>;
 
 pub struct Harness {
     pub db: Option<TestDb>,
@@ -64,7 +40,7 @@ impl Harness {
     }
 
     pub fn client_as(&self, principal: Option<Principal>) -> Client {
-        MapStoreServiceClient::with_interceptor(self.channel.clone(), Signer { principal })
+        MapStoreServiceClient::with_interceptor(self.channel.clone(), Sign::maybe(principal, SECRET))
             .max_decoding_message_size(64 * 1024 * 1024)
     }
 

@@ -1,0 +1,227 @@
+//! Maps, assets, anchors and panoramas.
+
+use sim_kit::Principal;
+use sim_kit::convert;
+use sim_kit::names::{AnchorName, AssetName, MapName, PanoramaName, SiteName};
+use sim_proto::v1 as pb;
+use sim_store::anchors::{AnchorPatch, NewAnchor, Pinhole};
+use sim_store::maps::{MapPatch, NewMap};
+use sim_store::panoramas::NewPanorama;
+use sim_store::wkb::P3;
+
+use super::{
+    Create, List, MAX_FRAME, MAX_SHORT_TEXT, Mask, Update, authorized, box3, count, enum_value, new_id, opt_in_site,
+    p3, page_of, pose, request_id, required_text, text, time,
+};
+use crate::error::{Error, invalid};
+
+const MAP_FIELDS: &[&str] = &["display_name", "kind", "frame", "bounds"];
+const ANCHOR_FIELDS: &[&str] =
+    &["reference_pose", "camera", "feature_type", "keypoint_count", "features", "global_descriptor"];
+
+/// An UpdateMap. New bounds that name a frame must be in the map's frame:
+/// the new one (checked here) or, when the frame is not changed,
+/// the stored one (`bounds_frame`, for the handler to check).
+#[derive(Debug)]
+pub(crate) struct UpdateMap {
+    pub(crate) update: Update<MapName, MapPatch>,
+    pub(crate) bounds_frame: Option<String>,
+}
+
+/// A GetAnchor: features and descriptor only in the full view.
+#[derive(Debug)]
+pub(crate) struct GetAnchor {
+    pub(crate) name: AnchorName,
+    pub(crate) full: bool,
+}
+
+/// The filters of ListAnchors: camera centre within a radius of a point.
+#[derive(Debug)]
+pub(crate) struct AnchorQuery {
+    pub(crate) near: Option<(P3, f64)>,
+    pub(crate) full: bool,
+}
+
+/// The metadata of an UploadMapAsset (its first message).
+#[derive(Debug)]
+pub(crate) struct UploadAsset {
+    pub(crate) name: AssetName,
+    pub(crate) media_type: String,
+    pub(crate) size_bytes: i64,
+    /// The SHA-256 the bytes must have, lower-case hex.
+    pub(crate) sha256: Option<String>,
+    pub(crate) request_id: Option<String>,
+}
+
+/// Map bounds: a valid box whose frame, if named, is `frame` (when known).
+fn bounds(b: Option<&pb::Box3>, frame: Option<&str>) -> Result<Option<(String, (P3, P3))>, Error> {
+    let Some(b) = b else { return Ok(None) };
+    let (f, min, max) = box3("map.bounds", b)?;
+    if let Some(frame) = frame
+        && !f.is_empty()
+        && f != frame
+    {
+        return invalid(format!("map.bounds.frame: {f:?} differs from map.frame {frame:?}"));
+    }
+    Ok(Some((f, (min, max))))
+}
+
+pub(crate) fn create_map(p: &Principal, r: &pb::CreateMapRequest) -> Result<Create<MapName, NewMap>, Error> {
+    let parent: SiteName = authorized(p, "parent", &r.parent)?;
+    let m = r.map.clone().unwrap_or_default();
+    let frame = required_text("map.frame", &m.frame, MAX_FRAME)?;
+    let new = NewMap {
+        display_name: text("map.display_name", &m.display_name, MAX_SHORT_TEXT)?,
+        kind: enum_value::<pb::MapKind>("map.kind", m.kind)?,
+        bounds: bounds(m.bounds.as_ref(), Some(&frame))?.map(|b| b.1),
+        frame,
+    };
+    let name = parent.map(new_id("map_id", &r.map_id)?)?;
+    Ok(Create { name, new, request_id: request_id(&r.request_id)? })
+}
+
+pub(crate) fn update_map(p: &Principal, r: &pb::UpdateMapRequest) -> Result<UpdateMap, Error> {
+    let Some(m) = &r.map else { return invalid("map: required") };
+    let name = authorized(p, "map.name", &m.name)?;
+    let mk = Mask::new(r.update_mask.as_ref(), MAP_FIELDS)?;
+    let frame = mk.get("frame", || required_text("map.frame", &m.frame, MAX_FRAME))?;
+    let new_bounds = mk.get("bounds", || bounds(m.bounds.as_ref(), frame.as_deref()))?;
+    let bounds_frame = match (&frame, &new_bounds) {
+        (None, Some(Some((f, _)))) if !f.is_empty() => Some(f.clone()),
+        _ => None,
+    };
+    let patch = MapPatch {
+        display_name: mk.get("display_name", || text("map.display_name", &m.display_name, MAX_SHORT_TEXT))?,
+        kind: mk.get("kind", || enum_value::<pb::MapKind>("map.kind", m.kind))?,
+        bounds: new_bounds.map(|b| b.map(|b| b.1)),
+        frame,
+    };
+    Ok(UpdateMap { update: Update { name, patch, version: m.version }, bounds_frame })
+}
+
+fn sha256_hex(field: &str, s: &str) -> Result<Option<String>, Error> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    if s.len() != 64 || !s.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) {
+        return invalid(format!("{field}: must be 64 lower-case hex characters"));
+    }
+    Ok(Some(s.to_string()))
+}
+
+pub(crate) fn upload(p: &Principal, meta: &pb::MapAssetMetadata) -> Result<UploadAsset, Error> {
+    let parent: MapName = authorized(p, "metadata.parent", &meta.parent)?;
+    let name = parent.asset(new_id("metadata.asset_id", &meta.asset_id)?)?;
+    let media_type = text("metadata.media_type", &meta.media_type, MAX_SHORT_TEXT)?;
+    if meta.size_bytes < 0 {
+        return invalid("metadata.size_bytes: must not be negative");
+    }
+    let sha256 = sha256_hex("metadata.sha256", &meta.sha256)?;
+    Ok(UploadAsset { name, media_type, size_bytes: meta.size_bytes, sha256, request_id: request_id(&meta.request_id)? })
+}
+
+fn full_view(v: i32) -> Result<bool, Error> {
+    Ok(enum_value::<pb::AnchorView>("view", v)? == pb::AnchorView::Full as i32)
+}
+
+fn pinhole(field: &str, k: Option<&pb::PinholeIntrinsics>) -> Result<Pinhole, Error> {
+    let k = convert::pinhole(field, k)?;
+    let dim = |v: u32, f: &str| i32::try_from(v).or_else(|_| invalid(format!("{field}.{f}: too large")));
+    Ok(Pinhole {
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        width: dim(k.width, "width")?,
+        height: dim(k.height, "height")?,
+        distortion: k.distortion.map(|d| [d.k1, d.k2, d.p1, d.p2, d.k3]),
+    })
+}
+
+fn descriptor(v: &[f32]) -> Result<Vec<f32>, Error> {
+    if v.iter().any(|x| !x.is_finite()) {
+        return invalid("anchor.global_descriptor: values must be finite");
+    }
+    Ok(v.to_vec())
+}
+
+pub(crate) fn create_anchor(
+    p: &Principal,
+    r: &pb::CreateAnchorRecordRequest,
+) -> Result<Create<AnchorName, NewAnchor>, Error> {
+    let parent: MapName = authorized(p, "parent", &r.parent)?;
+    let Some(a) = &r.anchor else { return invalid("anchor: required") };
+    let name = parent.anchor(new_id("anchor_id", &r.anchor_id)?)?;
+    let request_id = request_id(&r.request_id)?;
+    let new = NewAnchor {
+        camera: pinhole("anchor.camera", a.camera.as_ref())?,
+        feature_type: enum_value::<pb::FeatureType>("anchor.feature_type", a.feature_type)?,
+        keypoint_count: count("anchor.keypoint_count", a.keypoint_count)?,
+        global_descriptor: descriptor(&a.global_descriptor)?,
+        features: a.features.clone(),
+        pose: pose("anchor.reference_pose", a.reference_pose.as_ref())?,
+    };
+    Ok(Create { name, new, request_id })
+}
+
+pub(crate) fn get_anchor(p: &Principal, r: &pb::GetAnchorRequest) -> Result<GetAnchor, Error> {
+    Ok(GetAnchor { name: authorized(p, "name", &r.name)?, full: full_view(r.view)? })
+}
+
+pub(crate) fn list_anchors(p: &Principal, r: &pb::ListAnchorsRequest) -> Result<List<MapName, AnchorQuery>, Error> {
+    let parent = authorized(p, "parent", &r.parent)?;
+    let full = full_view(r.view)?;
+    let near = match &r.near {
+        None if r.radius_m != 0.0 => return invalid("near: required when radius_m is set"),
+        None => None,
+        Some(n) => {
+            let c = p3("near", Some(n))?;
+            if !(r.radius_m.is_finite() && r.radius_m > 0.0) {
+                return invalid("radius_m: must be a positive finite number when near is set");
+            }
+            Some((c, r.radius_m))
+        }
+    };
+    Ok(List { parent, filter: AnchorQuery { near, full }, page: page_of(r)? })
+}
+
+pub(crate) fn update_anchor(
+    p: &Principal,
+    r: &pb::UpdateAnchorRequest,
+) -> Result<Update<AnchorName, AnchorPatch>, Error> {
+    let Some(a) = &r.anchor else { return invalid("anchor: required") };
+    let name = authorized(p, "anchor.name", &a.name)?;
+    let m = Mask::new(r.update_mask.as_ref(), ANCHOR_FIELDS)?;
+    let patch = AnchorPatch {
+        pose: m.get("reference_pose", || pose("anchor.reference_pose", a.reference_pose.as_ref()))?,
+        camera: m.get("camera", || pinhole("anchor.camera", a.camera.as_ref()))?,
+        feature_type: m
+            .get("feature_type", || enum_value::<pb::FeatureType>("anchor.feature_type", a.feature_type))?,
+        keypoint_count: m.get("keypoint_count", || count("anchor.keypoint_count", a.keypoint_count))?,
+        features: m.get("features", || Ok(a.features.clone()))?,
+        global_descriptor: m.get("global_descriptor", || descriptor(&a.global_descriptor))?,
+    };
+    Ok(Update { name, patch, version: a.version })
+}
+
+pub(crate) fn create_panorama(
+    p: &Principal,
+    r: &pb::CreatePanoramaRequest,
+) -> Result<Create<PanoramaName, NewPanorama>, Error> {
+    let parent: MapName = authorized(p, "parent", &r.parent)?;
+    let Some(pano) = &r.panorama else { return invalid("panorama: required") };
+    let name = parent.panorama(new_id("panorama_id", &r.panorama_id)?)?;
+    let request_id = request_id(&r.request_id)?;
+    let image_asset = opt_in_site("panorama.image_asset", &parent, &pano.image_asset)?;
+    let (w, h) = pano.camera.as_ref().map(|c| (c.width, c.height)).unwrap_or((0, 0));
+    let dim = |v: u32, f: &str| i32::try_from(v).or_else(|_| invalid(format!("panorama.camera.{f}: too large")));
+    let new = NewPanorama {
+        inlier_count: count("panorama.inlier_count", pano.inlier_count)?,
+        capture_time: time("panorama.capture_time", pano.capture_time.as_ref())?,
+        pose: pose("panorama.pose", pano.pose.as_ref())?,
+        width: dim(w, "width")?,
+        height: dim(h, "height")?,
+        image_asset,
+    };
+    Ok(Create { name, new, request_id })
+}
