@@ -185,8 +185,14 @@ fn depth_at(depth: &[f32], w: usize, h: usize, x: f32, y: f32) -> Option<f64> {
     (hi - lo <= 0.05 * mean + 0.06).then_some(mean)
 }
 
+/// A view's `T_map^cam` and the bearing of a keypoint in it.
+type Ray = (nalgebra::Isometry3<f64>, Unit<Vector3<f64>>);
+
+/// The kept keypoints (indices) and their points `X^{c_r}`.
+type Points = (Vec<usize>, Vec<[f32; 3]>);
+
 /// Back-projects keypoints with valid depth (undistorted first) into `c_r`.
-fn rgbd_points(f: &Features, cam: &PinholeCamera, depth: &[f32]) -> (Vec<usize>, Vec<[f32; 3]>) {
+fn rgbd_points(f: &Features, cam: &PinholeCamera, depth: &[f32]) -> Points {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let (mut keep, mut pts) = (Vec::new(), Vec::new());
     for (i, k) in f.keypoints.iter().enumerate() {
@@ -211,10 +217,11 @@ struct PosedFeatures {
 /// Matches the reference view (`views[0]`) against every other view and
 /// triangulates each matched reference keypoint from all its views; points
 /// are expressed in the reference camera frame.
-fn triangulated_points(field: &str, views: &[PosedFeatures]) -> Result<(Vec<usize>, Vec<[f32; 3]>), Error> {
+fn triangulated_points(field: &str, views: &[PosedFeatures]) -> Result<Points, Error> {
     let r = &views[0];
     let ref_from_map = r.map_from_camera.inverse();
-    let mut rays: Vec<Vec<(nalgebra::Isometry3<f64>, Unit<Vector3<f64>>)>> = vec![Vec::new(); r.features.len()];
+    // Per reference keypoint: (camera-from-map, bearing) of every view that saw it.
+    let mut rays: Vec<Vec<Ray>> = vec![Vec::new(); r.features.len()];
     for (i, k) in r.features.keypoints.iter().enumerate() {
         rays[i].push((*ref_from_map.isometry(), bearing(&r.camera, k.x, k.y)));
     }

@@ -106,10 +106,10 @@ impl Extractors {
         if !model.is_file() {
             return Err(Error::ModelMissing(model));
         }
-        if let Some(p) = &self.paths.ort_dylib {
-            if !p.is_file() {
-                return Err(Error::RuntimeMissing(p.clone()));
-            }
+        if let Some(p) = &self.paths.ort_dylib
+            && !p.is_file()
+        {
+            return Err(Error::RuntimeMissing(p.clone()));
         }
         let cfg = XFeatConfig { dylib_path: self.paths.ort_dylib.clone(), ..Default::default() };
         let x = Arc::new(XFeatExtractor::new(&model, cfg).map_err(|e| Error::ModelLoad(e.to_string()))?);

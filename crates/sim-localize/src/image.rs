@@ -38,6 +38,36 @@ pub struct DepthImage {
     pub units_per_metre: f64,
 }
 
+impl DepthImage {
+    /// What can be checked before decoding: a positive size, data of the
+    /// length a raw encoding needs, and a positive scale for 16-bit depth.
+    pub fn check(&self, field: &str) -> Result<(), Error> {
+        if self.width == 0 || self.height == 0 {
+            return Err(Error::invalid(field, "width and height must be positive"));
+        }
+        if self.data.is_empty() {
+            return Err(Error::invalid(&format!("{field}.data"), "empty"));
+        }
+        let px = u64::from(self.width) * u64::from(self.height);
+        let want = match self.encoding {
+            DepthEncoding::RawU16Le => Some(px * 2),
+            DepthEncoding::RawF32Le => Some(px * 4),
+            DepthEncoding::Png16 => None,
+        };
+        if let Some(want) = want.filter(|w| *w != self.data.len() as u64) {
+            return Err(Error::invalid(
+                &format!("{field}.data"),
+                format!("{}x{} raw depth needs {want} bytes, got {}", self.width, self.height, self.data.len()),
+            ));
+        }
+        if self.encoding != DepthEncoding::RawF32Le && !(self.units_per_metre.is_finite() && self.units_per_metre > 0.0)
+        {
+            return Err(Error::invalid(&format!("{field}.units_per_metre"), "must be positive for 16-bit depth"));
+        }
+        Ok(())
+    }
+}
+
 /// Accepted depth range of anchor points in the reference camera, metres.
 pub const DEPTH_RANGE_M: (f64, f64) = (0.05, 150.0);
 

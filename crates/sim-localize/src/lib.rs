@@ -9,6 +9,15 @@
 //! * [`align`]: the alignment of a device map (Eq. 4.3, implemented once in
 //!   [`sim_geometry::frames`]) and its recomputation after a loop closure (§4.3).
 //!
+//! The pipeline is the `tum_eval` protocol of `sim-features`: ORB / RootSIFT /
+//! XFeat features, a VLAD retrieval over a vocabulary trained on the map's own
+//! anchors (the vocabulary-free hashed bag of words stored with each anchor is
+//! the fallback for maps too small to train on; ranking never sees ground
+//! truth), joint matching of the top anchors (default 3), P3P / gP3P
+//! LO-RANSAC + LM refinement (`sim-pose`). LOCALIZED needs at least 30
+//! matches, 20 inliers, an inlier ratio of 0.1, an inlier RMS of at most
+//! 1.5 px (2 px RANSAC threshold) and non-degenerate geometry ([`SolveOptions`]).
+//!
 //! Frames follow `sim_geometry::frames`: `Transform<A, B>` maps `B` into `A`
 //! (thesis `T_B^A`). Frame names that come from data (an anchor's stored pose)
 //! travel as strings next to the typed transforms.

@@ -291,7 +291,7 @@ fn solve_matches(
             Some(Failure::DegenerateGeometry),
             format!("{} inliers but their geometry is weak (nearly collinear points)", est.num_inliers),
         )
-    } else if !(est.rms_error <= opts.max_rms_px) {
+    } else if est.rms_error.is_nan() || est.rms_error > opts.max_rms_px {
         (
             Some(Failure::HighReprojectionError),
             format!("inlier RMS {:.2} px exceeds {:.2} px", est.rms_error, opts.max_rms_px),

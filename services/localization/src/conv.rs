@@ -117,11 +117,11 @@ pub(crate) fn observations_to_pb(
         .collect()
 }
 
-/// What a stored alignment was computed from: `T_{c_q}^{m_q}` and its
-/// observations; `None` without a local pose.
-pub(crate) fn stored_alignment(
-    a: &pb::Alignment,
-) -> Result<Option<(Transform<MapQuery, CamQuery>, Vec<AnchorObservation>)>, Error> {
+/// `T_{c_q}^{m_q}` of a stored alignment and its observations.
+type Stored = (Transform<MapQuery, CamQuery>, Vec<AnchorObservation>);
+
+/// What a stored alignment was computed from; `None` without a local pose.
+pub(crate) fn stored_alignment(a: &pb::Alignment) -> Result<Option<Stored>, Error> {
     let Some(local) = a.query_local_pose.as_ref() else { return Ok(None) };
     let local = convert::rigid("alignment.query_local_pose", Some(local))?;
     let obs = a

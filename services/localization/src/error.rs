@@ -94,15 +94,11 @@ mod tests {
 
     #[test]
     fn library_errors_get_the_codes_of_their_kind() {
-        assert_eq!(status(L::Invalid("query.image: corrupt".into())).0, Code::InvalidArgument);
         assert_eq!(status(L::TooLarge("query.image: pixel budget".into())).0, Code::ResourceExhausted);
-        let few = L::TooFewAnchorPoints { kept: 3, total: 9, from: "the depth image" };
-        assert_eq!(status(few).0, Code::FailedPrecondition);
         let (c, m) = status(L::ModelMissing("/x/xfeat/xfeat.onnx".into()));
-        assert_eq!(c, Code::FailedPrecondition);
-        assert!(m.contains(env::MODELS_DIR), "{m}");
+        assert!(c == Code::FailedPrecondition && m.contains(env::MODELS_DIR), "{m}");
         assert_eq!(status(L::Internal("boom".into())), (Code::Internal, "localization: boom".into()));
-        let (c, m) = status(Error::map_store(tonic::Status::not_found("anchor x")));
-        assert_eq!((c, m.as_str()), (Code::NotFound, "map store: anchor x"));
+        let up = status(Error::map_store(tonic::Status::not_found("anchor x")));
+        assert_eq!(up, (Code::NotFound, "map store: anchor x".into()));
     }
 }

@@ -1,35 +1,24 @@
 //! The localization service (thesis Ch. 4-5): spatial anchors, single-shot
 //! localization (SSL), multi-shot localization of rigs and panoramas (MSL), and
-//! recomputation of alignments after a loop closure.
+//! recomputation of alignments after a loop closure, over `sim_localize`.
 //!
-//! A thin gRPC layer over `sim_localize`, which holds the algorithms: requests
-//! are validated into typed requests first (`validate`), images decoded under
-//! the pixel budget and checked against their intrinsics before the map store
-//! is asked for anything, then the library builds the anchor or localizes, and
-//! `conv` maps the result back. The pipeline is the `tum_eval` protocol of
-//! `sim-features`: ORB / RootSIFT / XFeat features, a VLAD retrieval over a
-//! vocabulary trained on the map's own anchors (the vocabulary-free hashed bag
-//! of words stored with each anchor is the fallback for maps too small to train
-//! on — ranking never sees ground truth), joint matching of the top anchors
-//! (default 3), P3P / gP3P LO-RANSAC + LM refinement (`sim-pose`).
-//!
-//! Behaviour worth knowing:
+//! Each RPC validates its request into a typed one (`validate`; images are
+//! decoded under the pixel budget and checked against their intrinsics before
+//! the map store is asked for anything), calls `sim_localize` on the blocking
+//! pool and maps the result (`conv`). Behaviour worth knowing:
 //! * `FEATURE_TYPE_UNSPECIFIED` means ORB; anchors record the resolved type and
 //!   only anchors of the query's feature type are candidates.
 //! * A localization that cannot be trusted is a `NOT_LOCALIZED` response with a
 //!   `LocalizationFailure` and a message, not an error.
-//!   LOCALIZED needs >= 30 matches, >= 20 inliers, inlier ratio >= 0.1, inlier
-//!   RMS <= 1.5 px (2 px RANSAC threshold) and non-degenerate geometry.
 //! * An `Alignment` is stored whenever `device_id` is non-empty and the query
 //!   was localized (proto3 cannot tell an unset `store_alignment` from `false`,
 //!   so the device id is the trigger; `store_alignment` is not consulted).
 //! * Loop closure (`update`) stores recomputed alignments as new alignments
-//!   with derived ids (`{id}-lc{n}`), since the map store has no UpdateAlignment.
-//!   Live sessions are told (`sessions`, `SessionService.NotifySiteChange`)
-//!   which alignments the new ones supersede, and of every stored panorama, so
-//!   participants' content moves with the corrected map.
-//! * Map store calls go through `sim_client::MapStoreClient` for the verified
-//!   caller (re-signed); decoded anchors are cached by (name, version).
+//!   with derived ids (`{id}-lc{n}`), since the map store has no UpdateAlignment;
+//!   live sessions are told (`sessions`) which alignments the new ones
+//!   supersede, and of every stored panorama.
+//! * The map store is called through `sim_client::MapStoreClient` for the
+//!   verified caller; decoded anchors are cached by (name, version).
 
 mod conv;
 mod error;

@@ -67,21 +67,17 @@ impl Localization {
         Self { verifier, max_bytes, engine, store, indexes: Arc::default(), sessions }
     }
 
-    /// Retrieval among the map's anchors of `ft` (its VLAD vocabulary, trained
-    /// on first use) and the joint solve, on the blocking pool; logs the stage times.
-    async fn localize_views(
+    /// Retrieval among `anchors` (the map's VLAD vocabulary, trained on first
+    /// use) and the joint solve, on the blocking pool; logs the stage times.
+    async fn solve(
         &self,
-        p: &Principal,
         map: &MapName,
         ft: FeatureType,
         views: Vec<QueryView>,
-        hint: Option<&conv::Hint>,
+        anchors: Vec<Arc<CandidateAnchor>>,
         opts: SolveOptions,
-        t_views: f64,
+        (t_views, t_list): (f64, f64),
     ) -> Result<Solution, Error> {
-        let t = Instant::now();
-        let anchors: Vec<Arc<CandidateAnchor>> = self.store.candidates(p, map, ft, hint).await?;
-        let t_list = ms(t);
         let (indexes, map_s) = (self.indexes.clone(), map.to_string());
         let (sol, t_index, t_solve) = blocking(move || {
             let t = Instant::now();
@@ -102,6 +98,38 @@ impl Localization {
             "localization stages"
         );
         Ok(sol)
+    }
+
+    /// SSL of one pinhole image (the camera is the rig), or MSL of a rig
+    /// whose cameras are posed in the device map `m_q` (the rig frame); the
+    /// reported query camera is the first.
+    async fn localize_pinhole(&self, p: &Principal, r: validate::Localize) -> Result<pb::LocalizeResponse, Error> {
+        let t0 = Instant::now();
+        let (engine, ft, rig, images) = (self.engine.clone(), r.ft, r.rig, r.images);
+        let (views, images) = blocking(move || {
+            let views = images
+                .iter()
+                .enumerate()
+                .map(|(i, q)| match rig {
+                    true => engine.pinhole_view(ft, &format!("images[{i}]"), &q.image, &q.camera, typed(&q.local)),
+                    false => engine.pinhole_view(ft, "query", &q.image, &q.camera, Transform::identity()),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok((views, images))
+        })
+        .await?;
+        let (t_views, t) = (ms(t0), Instant::now());
+        let anchors = self.store.candidates(p, &r.map, ft, r.hint.as_ref()).await?;
+        let sol = self.solve(&r.map, ft, views, anchors, r.opts, (t_views, ms(t))).await?;
+        let first = &images[0];
+        let query = Query {
+            map: &r.map,
+            device_id: &r.device_id,
+            query_in_rig: if rig { typed(&first.local) } else { Transform::identity() },
+            local: Some(&first.local),
+            query_frame: &first.local.from_frame,
+        };
+        self.respond(p, &sol, query).await
     }
 
     /// The response of a solve; stores the alignment when a device asked
@@ -143,26 +171,14 @@ impl LocalizationService for Localization {
         let p = self.verifier.principal(&req)?;
         let r = validate::create_anchor(req.into_inner(), self.max_bytes)?;
         p.require_site(r.parent.site())?;
-        let (engine, ft) = (self.engine.clone(), r.ft);
-        let (built, r) = blocking(move || {
-            let built = match &r.source {
-                Source::Rgbd(v) => engine.rgbd_anchor(ft, "rgbd", &v.view)?,
-                Source::Posed { images, .. } => engine.posed_anchor(ft, "posed_images.images", images)?,
-            };
-            Ok((built, r))
+        let (engine, ft, source) = (self.engine.clone(), r.ft, r.source);
+        let built = blocking(move || match &source {
+            Source::Rgbd(v) => Ok(engine.rgbd_anchor(ft, "rgbd", v)?),
+            Source::Posed(images) => Ok(engine.posed_anchor(ft, "posed_images.images", images)?),
         })
         .await?;
-        let rec = match &r.source {
-            Source::Rgbd(v) => conv::anchor_record(&built, ft, &v.pose, &v.view.camera),
-            Source::Posed { images, pose } => conv::anchor_record(&built, ft, pose, &images[0].camera),
-        };
-        let req = pb::CreateAnchorRecordRequest {
-            parent: r.parent.to_string(),
-            anchor: Some(rec),
-            anchor_id: r.anchor_id,
-            request_id: r.request_id,
-        };
-        Ok(Response::new(self.store.create_anchor(&p, req).await?))
+        let rec = conv::anchor_record(&built, ft, &r.pose, &r.camera);
+        Ok(Response::new(self.store.create_anchor(&p, &r.parent, rec, r.anchor_id, r.request_id).await?))
     }
 
     #[tracing::instrument(name = "localization.anchor.batch_create", skip_all)]
@@ -173,7 +189,7 @@ impl LocalizationService for Localization {
         let p = self.verifier.principal(&req)?;
         let r = validate::batch_create_anchors(req.into_inner(), self.max_bytes)?;
         p.require_site(r.parent.site())?;
-        let poses: Vec<_> = r.frames.iter().map(validate::Rgbd::map_from_ref).collect();
+        let poses: Vec<_> = r.frames.iter().map(|f| typed(&f.pose)).collect();
         let kept = select_keyframes(&poses, r.min_translation_m, r.min_rotation_deg);
         let frames = Arc::new(r.frames);
         let mut out = pb::BatchCreateAnchorsResponse::default();
@@ -192,13 +208,7 @@ impl LocalizationService for Localization {
                 };
             let rec = conv::anchor_record(&built, r.ft, &frames[i].pose, &frames[i].view.camera);
             let request_id = if r.request_id.is_empty() { String::new() } else { format!("{}-{i}", r.request_id) };
-            let req = pb::CreateAnchorRecordRequest {
-                parent: r.parent.to_string(),
-                anchor: Some(rec),
-                anchor_id: String::new(),
-                request_id,
-            };
-            out.anchors.push(self.store.create_anchor(&p, req).await?);
+            out.anchors.push(self.store.create_anchor(&p, &r.parent, rec, String::new(), request_id).await?);
             out.kept_frames.push(i as i32);
         }
         if out.anchors.is_empty() {
@@ -212,21 +222,7 @@ impl LocalizationService for Localization {
         let p = self.verifier.principal(&req)?;
         let r = validate::localize(req.into_inner(), self.max_bytes)?;
         p.require_site(r.map.site())?;
-        let t0 = Instant::now();
-        let (engine, ft, q) = (self.engine.clone(), r.ft, r.query);
-        let (view, q) =
-            blocking(move || Ok((engine.pinhole_view(ft, "query", &q.image, &q.camera, Transform::identity())?, q)))
-                .await?;
-        let opts = SolveOptions { max_anchors: r.max_anchors, ..Default::default() };
-        let sol = self.localize_views(&p, &r.map, ft, vec![view], r.hint.as_ref(), opts, ms(t0)).await?;
-        let query = Query {
-            map: &r.map,
-            device_id: &r.device_id,
-            query_in_rig: Transform::identity(),
-            local: Some(&q.local),
-            query_frame: &q.local.from_frame,
-        };
-        Ok(Response::new(self.respond(&p, &sol, query).await?))
+        Ok(Response::new(self.localize_pinhole(&p, r).await?))
     }
 
     #[tracing::instrument(name = "localization.msl.localize_rig", skip_all)]
@@ -237,30 +233,7 @@ impl LocalizationService for Localization {
         let p = self.verifier.principal(&req)?;
         let r = validate::localize_rig(req.into_inner(), self.max_bytes)?;
         p.require_site(r.map.site())?;
-        let (engine, ft, images) = (self.engine.clone(), r.ft, r.images);
-        let (views, images) = blocking(move || {
-            let views = images
-                .iter()
-                .enumerate()
-                .map(|(i, q)| {
-                    // Each camera's pose in the device map m_q, the rig frame.
-                    engine.pinhole_view(ft, &format!("images[{i}]"), &q.image, &q.camera, typed(&q.local))
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            Ok((views, images))
-        })
-        .await?;
-        let sol =
-            self.localize_views(&p, &r.map, ft, views, r.hint.as_ref(), SolveOptions::multi_view(), f64::NAN).await?;
-        let first = &images[0];
-        let query = Query {
-            map: &r.map,
-            device_id: &r.device_id,
-            query_in_rig: typed(&first.local),
-            local: Some(&first.local),
-            query_frame: &first.local.from_frame,
-        };
-        Ok(Response::new(self.respond(&p, &sol, query).await?))
+        Ok(Response::new(self.localize_pinhole(&p, r).await?))
     }
 
     #[tracing::instrument(name = "localization.msl.localize_panorama", skip_all)]
@@ -273,7 +246,8 @@ impl LocalizationService for Localization {
         p.require_site(r.map.site())?;
         let (engine, ft, img, faces, size) = (self.engine.clone(), r.ft, r.image, r.faces, r.face_size);
         let (views, pano) = blocking(move || Ok(engine.panorama_views(ft, "image", &img, faces, size)?)).await?;
-        let sol = self.localize_views(&p, &r.map, ft, views, None, SolveOptions::multi_view(), f64::NAN).await?;
+        let anchors = self.store.candidates(&p, &r.map, ft, None).await?;
+        let sol = self.solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN)).await?;
         let query = Query {
             map: &r.map,
             device_id: &r.device_id,

@@ -55,7 +55,17 @@ impl MapStore {
         self.cache.lock().ok()?.get(&(name.to_string(), version)).cloned()
     }
 
-    pub async fn create_anchor(&self, p: &Principal, req: pb::CreateAnchorRecordRequest) -> Result<pb::Anchor, Error> {
+    /// Stores `anchor` under `parent` (`anchor_id`, `request_id` may be empty).
+    pub async fn create_anchor(
+        &self,
+        p: &Principal,
+        parent: &MapName,
+        anchor: pb::Anchor,
+        anchor_id: String,
+        request_id: String,
+    ) -> Result<pb::Anchor, Error> {
+        let req =
+            pb::CreateAnchorRecordRequest { parent: parent.to_string(), anchor: Some(anchor), anchor_id, request_id };
         let c = self.client()?;
         let a = c.grpc().create_anchor_record(c.request(p, req)).await.map_err(Error::map_store)?.into_inner();
         // The stored anchor is complete (the response carries the features).
@@ -82,19 +92,16 @@ impl MapStore {
         hint: Option<&Hint>,
     ) -> Result<Vec<Arc<CandidateAnchor>>, Error> {
         let c = self.client()?;
+        let list = pb::ListAnchorsRequest {
+            parent: map.to_string(),
+            page_size: PAGE_SIZE,
+            view: pb::AnchorView::Basic as i32,
+            near: hint.map(|h| point3_to_pb(&h.position)),
+            radius_m: hint.map_or(0.0, |h| h.radius_m),
+            page_token: String::new(),
+        };
         let listed = list_all(MAX_PAGES, |page_token| {
-            let req = c.request(
-                p,
-                pb::ListAnchorsRequest {
-                    parent: map.to_string(),
-                    page_size: PAGE_SIZE,
-                    page_token,
-                    view: pb::AnchorView::Basic as i32,
-                    near: hint.map(|h| point3_to_pb(&h.position)),
-                    radius_m: hint.map_or(0.0, |h| h.radius_m),
-                },
-            );
-            let mut grpc = c.grpc();
+            let (mut grpc, req) = (c.grpc(), c.request(p, pb::ListAnchorsRequest { page_token, ..list.clone() }));
             async move {
                 let page = grpc.list_anchors(req).await.map_err(Error::map_store)?.into_inner();
                 Ok::<_, Error>((page.anchors, page.next_page_token))
@@ -138,18 +145,14 @@ impl MapStore {
         anchor: &AnchorName,
     ) -> Result<Vec<pb::Alignment>, Error> {
         let c = self.client()?;
+        let list = pb::ListAlignmentsRequest {
+            parent: site.to_string(),
+            page_size: PAGE_SIZE,
+            anchor: anchor.to_string(),
+            ..Default::default()
+        };
         let listed = list_all(MAX_PAGES, |page_token| {
-            let req = c.request(
-                p,
-                pb::ListAlignmentsRequest {
-                    parent: site.to_string(),
-                    page_size: PAGE_SIZE,
-                    page_token,
-                    anchor: anchor.to_string(),
-                    device_id: String::new(),
-                },
-            );
-            let mut grpc = c.grpc();
+            let (mut grpc, req) = (c.grpc(), c.request(p, pb::ListAlignmentsRequest { page_token, ..list.clone() }));
             async move {
                 let page = grpc.list_alignments(req).await.map_err(Error::map_store)?.into_inner();
                 Ok::<_, Error>((page.alignments, page.next_page_token))

@@ -24,10 +24,10 @@ use crate::validate::UpdateReferencePoses;
 
 /// `(base id, revision)` of an alignment id (`x-lc3` -> `("x", 3)`).
 pub(crate) fn revision(id: &str) -> (&str, u32) {
-    if let Some((base, n)) = id.rsplit_once("-lc") {
-        if let Ok(n) = n.parse::<u32>() {
-            return (base, n);
-        }
+    if let Some((base, n)) = id.rsplit_once("-lc")
+        && let Ok(n) = n.parse::<u32>()
+    {
+        return (base, n);
     }
     (id, 0)
 }

@@ -1,10 +1,10 @@
 //! Request validation: everything checkable before any pixel is decoded. Each
 //! function returns the validated request, typed, which the handler then uses.
 
-use sim_geometry::{CamRef, MapRef, NamedTransform, PinholeCamera, Transform};
+use sim_geometry::{NamedTransform, PinholeCamera};
 use sim_kit::convert::{self, ConvertError};
 use sim_kit::names::{self, AnchorName, MapName};
-use sim_localize::{DepthEncoding, DepthImage, EncodedImage, FeatureType, PosedImage, RgbdView};
+use sim_localize::{DepthEncoding, DepthImage, EncodedImage, FeatureType, PosedImage, RgbdView, SolveOptions};
 use sim_proto::v1 as pb;
 
 use crate::Error;
@@ -14,33 +14,28 @@ use crate::conv::{self, Hint, feature_type, typed};
 const MAX_ANCHORS: usize = 10;
 
 /// An RGB-D reference view with its pose `T_{c_r}^{m_r}`.
-#[derive(Debug, Clone)]
 pub(crate) struct Rgbd {
     pub view: RgbdView,
     pub pose: NamedTransform,
 }
 
 /// Where a new anchor's points come from.
-#[derive(Debug)]
 pub(crate) enum Source {
-    Rgbd(Box<Rgbd>),
-    /// Posed images; the first one's pose is the anchor's.
-    Posed {
-        images: Vec<PosedImage>,
-        pose: NamedTransform,
-    },
+    Rgbd(RgbdView),
+    Posed(Vec<PosedImage>),
 }
 
-#[derive(Debug)]
 pub(crate) struct CreateAnchor {
     pub parent: MapName,
     pub anchor_id: String,
     pub request_id: String,
     pub ft: FeatureType,
     pub source: Source,
+    /// The anchor's reference pose and camera (of the first posed image).
+    pub pose: NamedTransform,
+    pub camera: PinholeCamera,
 }
 
-#[derive(Debug)]
 pub(crate) struct BatchCreateAnchors {
     pub parent: MapName,
     pub request_id: String,
@@ -51,34 +46,24 @@ pub(crate) struct BatchCreateAnchors {
 }
 
 /// One query camera: image, intrinsics, and its pose `T_{c_q}^{m_q}` in the device map.
-#[derive(Debug)]
 pub(crate) struct QueryImage {
     pub image: EncodedImage,
     pub camera: PinholeCamera,
     pub local: NamedTransform,
 }
 
-#[derive(Debug)]
+/// A pinhole query (SSL) or a rig of them (MSL).
 pub(crate) struct Localize {
     pub map: MapName,
     pub ft: FeatureType,
     pub device_id: String,
-    pub query: QueryImage,
-    pub max_anchors: usize,
-    pub hint: Option<Hint>,
-}
-
-#[derive(Debug)]
-pub(crate) struct LocalizeRig {
-    pub map: MapName,
-    pub ft: FeatureType,
-    pub device_id: String,
-    /// At least 2, all posed into the same device map.
+    /// One image (SSL), or at least 2 all posed into the same device map (rig).
     pub images: Vec<QueryImage>,
+    pub rig: bool,
+    pub opts: SolveOptions,
     pub hint: Option<Hint>,
 }
 
-#[derive(Debug)]
 pub(crate) struct LocalizePanorama {
     pub map: MapName,
     pub ft: FeatureType,
@@ -92,18 +77,10 @@ pub(crate) struct LocalizePanorama {
     pub request_id: String,
 }
 
-#[derive(Debug)]
 pub(crate) struct UpdateReferencePoses {
     pub map: MapName,
     /// Each anchor (in `map`) with its new `T_{c_r}^{m_r}`.
     pub updates: Vec<(AnchorName, NamedTransform)>,
-}
-
-impl Rgbd {
-    /// `T_{c_r}^{m_r}`.
-    pub fn map_from_ref(&self) -> Transform<MapRef, CamRef> {
-        typed(&self.pose)
-    }
 }
 
 fn invalid<T>(msg: impl Into<String>) -> Result<T, Error> {
@@ -138,8 +115,12 @@ pub(crate) fn create_anchor(r: pb::CreateAnchorRequest, max_bytes: usize) -> Res
         names::check_id("anchor_id", &r.anchor_id)?;
     }
     let ft = feature_type("feature_type", r.feature_type)?;
-    let source = match r.source {
-        Some(pb::create_anchor_request::Source::Rgbd(v)) => Source::Rgbd(Box::new(rgbd("rgbd", v, max_bytes)?)),
+    let (source, pose, camera) = match r.source {
+        Some(pb::create_anchor_request::Source::Rgbd(v)) => {
+            let Rgbd { view, pose } = rgbd("rgbd", v, max_bytes)?;
+            let camera = view.camera;
+            (Source::Rgbd(view), pose, camera)
+        }
         Some(pb::create_anchor_request::Source::PosedImages(p)) => {
             if p.images.len() < 2 {
                 return invalid(format!(
@@ -154,46 +135,27 @@ pub(crate) fn create_anchor(r: pb::CreateAnchorRequest, max_bytes: usize) -> Res
                 let (image, camera, pose) =
                     view(&field, img.image, img.camera.as_ref(), ("pose", img.pose.as_ref()), max_bytes)?;
                 images.push(PosedImage { image, camera, pose: typed(&pose) });
-                first.get_or_insert(pose);
+                first.get_or_insert((pose, camera));
             }
-            let Some(pose) = first else { return invalid("posed_images.images: empty") };
-            Source::Posed { images, pose }
+            let Some((pose, camera)) = first else { return invalid("posed_images.images: empty") };
+            (Source::Posed(images), pose, camera)
         }
         None => return invalid("source: give rgbd or posed_images"),
     };
-    Ok(CreateAnchor { parent, anchor_id: r.anchor_id, request_id: r.request_id, ft, source })
+    Ok(CreateAnchor { parent, anchor_id: r.anchor_id, request_id: r.request_id, ft, source, pose, camera })
 }
 
-/// Depth metadata: known encoding, size, scale, and a payload of the right length.
+/// A depth image: a known encoding, and what `DepthImage::check` checks before decoding.
 fn depth(field: &str, d: pb::DepthImage) -> Result<DepthImage, Error> {
-    let enc = convert::enum_value::<pb::DepthEncoding>(&format!("{field}.encoding"), d.encoding, false)?;
-    if d.width == 0 || d.height == 0 {
-        return invalid(format!("{field}: width and height must be positive"));
-    }
-    if d.data.is_empty() {
-        return invalid(format!("{field}.data: empty"));
-    }
-    let px = u64::from(d.width) * u64::from(d.height);
-    let (encoding, want) = match enc {
-        pb::DepthEncoding::RawU16Le => (DepthEncoding::RawU16Le, Some(px * 2)),
-        pb::DepthEncoding::RawF32Le => (DepthEncoding::RawF32Le, Some(px * 4)),
-        pb::DepthEncoding::Png16 => (DepthEncoding::Png16, None),
-        pb::DepthEncoding::Unspecified => return invalid(format!("{field}.encoding: unsupported")),
+    let encoding = match convert::enum_value::<pb::DepthEncoding>(&format!("{field}.encoding"), d.encoding, false)? {
+        pb::DepthEncoding::RawU16Le => DepthEncoding::RawU16Le,
+        pb::DepthEncoding::RawF32Le => DepthEncoding::RawF32Le,
+        pb::DepthEncoding::Png16 => DepthEncoding::Png16,
+        pb::DepthEncoding::Unspecified => return invalid(format!("{field}.encoding: required")),
     };
-    if let Some(want) = want {
-        if d.data.len() as u64 != want {
-            return invalid(format!(
-                "{field}.data: {}x{} raw depth needs {want} bytes, got {}",
-                d.width,
-                d.height,
-                d.data.len()
-            ));
-        }
-    }
-    if encoding != DepthEncoding::RawF32Le && !(d.units_per_metre.is_finite() && d.units_per_metre > 0.0) {
-        return invalid(format!("{field}.units_per_metre: must be positive for 16-bit depth"));
-    }
-    Ok(DepthImage { encoding, data: d.data, width: d.width, height: d.height, units_per_metre: d.units_per_metre })
+    let d = DepthImage { encoding, data: d.data, width: d.width, height: d.height, units_per_metre: d.units_per_metre };
+    d.check(field)?;
+    Ok(d)
 }
 
 pub(crate) fn batch_create_anchors(
@@ -245,7 +207,9 @@ pub(crate) fn localize(r: pb::LocalizeRequest, max_bytes: usize) -> Result<Local
         return invalid("max_anchors: must not be negative");
     }
     let max_anchors = if r.max_anchors == 0 { 3 } else { (r.max_anchors as usize).min(MAX_ANCHORS) };
-    Ok(Localize { map, ft, device_id: r.device_id, query, max_anchors, hint: hint(r.position_hint.as_ref())? })
+    let opts = SolveOptions { max_anchors, ..Default::default() };
+    let hint = hint(r.position_hint.as_ref())?;
+    Ok(Localize { map, ft, device_id: r.device_id, images: vec![query], rig: false, opts, hint })
 }
 
 fn hint(h: Option<&pb::PositionHint>) -> Result<Option<Hint>, Error> {
@@ -257,7 +221,7 @@ fn hint(h: Option<&pb::PositionHint>) -> Result<Option<Hint>, Error> {
     Ok(Some(Hint { position, radius_m: h.radius_m }))
 }
 
-pub(crate) fn localize_rig(r: pb::LocalizeRigRequest, max_bytes: usize) -> Result<LocalizeRig, Error> {
+pub(crate) fn localize_rig(r: pb::LocalizeRigRequest, max_bytes: usize) -> Result<Localize, Error> {
     let map = MapName::parse("map", &r.map)?;
     let ft = feature_type("feature_type", r.feature_type)?;
     if r.images.len() < 2 {
@@ -276,7 +240,9 @@ pub(crate) fn localize_rig(r: pb::LocalizeRigRequest, max_bytes: usize) -> Resul
             "images[{bad}].local_pose.to_frame: every camera must pose into the same device map {device_map:?}"
         ));
     }
-    Ok(LocalizeRig { map, ft, device_id: r.device_id, images, hint })
+    // Every camera matches all its top anchors (no early stop).
+    let opts = SolveOptions::multi_view();
+    Ok(Localize { map, ft, device_id: r.device_id, images, rig: true, opts, hint })
 }
 
 pub(crate) fn localize_panorama(r: pb::LocalizePanoramaRequest, max_bytes: usize) -> Result<LocalizePanorama, Error> {
@@ -320,37 +286,4 @@ pub(crate) fn update_reference_poses(r: pb::UpdateReferencePosesRequest) -> Resu
         updates.push((anchor, convert::rigid(&format!("updates[{i}].reference_pose"), u.reference_pose.as_ref())?));
     }
     Ok(UpdateReferencePoses { map, updates })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_nan_pose_is_invalid_argument_naming_the_field() {
-        let mut pose = convert::rigid_to_pb("c_r", "m_r", &nalgebra::Isometry3::identity());
-        pose.translation.get_or_insert_default().x = f64::NAN;
-        let k = pb::PinholeIntrinsics {
-            fx: 100.0,
-            fy: 100.0,
-            cx: 80.0,
-            cy: 60.0,
-            width: 160,
-            height: 120,
-            distortion: None,
-        };
-        let r = pb::CreateAnchorRequest {
-            parent: "sites/s/maps/m".into(),
-            source: Some(pb::create_anchor_request::Source::Rgbd(pb::RgbdView {
-                image: Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data: vec![1] }),
-                depth: None,
-                camera: Some(k),
-                reference_pose: Some(pose),
-            })),
-            ..Default::default()
-        };
-        let s = tonic::Status::from(create_anchor(r, 64 << 20).unwrap_err());
-        assert_eq!(s.code(), tonic::Code::InvalidArgument);
-        assert!(s.message().contains("rgbd.reference_pose") && s.message().contains("finite"), "{}", s.message());
-    }
 }

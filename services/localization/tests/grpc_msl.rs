@@ -311,6 +311,12 @@ async fn png16_depth_at_tum_scale_and_bad_depth_or_huge_images() {
     let e = create_rgbd(&mut s, "", view(d)).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
     assert!(e.message().contains("units_per_metre"), "{}", e.message());
+    // So is a NaN pose, naming the field.
+    let mut v = view(png_depth(5000.0, &f));
+    v.reference_pose.as_mut().unwrap().translation.as_mut().unwrap().x = f64::NAN;
+    let e = create_rgbd(&mut s, "", v).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    assert!(e.message().contains("rgbd.reference_pose") && e.message().contains("finite"), "{}", e.message());
 
     // A PNG header declaring 100000 x 100000 pixels: RESOURCE_EXHAUSTED, as query and as depth.
     let mut bomb = vec![0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A, 0, 0, 0, 13, b'I', b'H', b'D', b'R'];

@@ -34,9 +34,11 @@ impl Stack {
         let (ms_l, ms_a) = sim_kit::server::bind("127.0.0.1:0").await.unwrap();
         let ms = sim_map_store::build_with_store(db.store.clone(), verifier.clone(), sim_kit::ServeOptions::default());
         tokio::spawn(ms.serve(ms_l, stop.clone()));
-        let mut cfg = sim_localization::Config::default();
-        cfg.map_store_url = format!("http://{ms_a}");
-        cfg.max_image_pixels = max_pixels;
+        let cfg = sim_localization::Config {
+            map_store_url: format!("http://{ms_a}"),
+            max_image_pixels: max_pixels,
+            ..Default::default()
+        };
         let (lo_l, lo_a) = sim_kit::server::bind("127.0.0.1:0").await.unwrap();
         tokio::spawn(sim_localization::build(&cfg, verifier).serve(lo_l, stop.clone()));
         let admin = Principal { subject: "tests".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 };
