@@ -92,6 +92,8 @@ pub fn project_to_plane(plane: &Plane, points: &[Point3<f64>]) -> Vec<Point2<f64
 
 /// Thesis Eq. 3.5 (shoelace): signed area `½ Σ (u_i v_{i+1} - u_{i+1} v_i)` of
 /// the closed polygon (positive if counter-clockwise). The closing edge is implicit.
+/// The one shoelace of the workspace (measured areas, scene ground truth,
+/// pixel polygons); take `.abs()` for an unsigned area.
 pub fn shoelace_area(poly: &[Point2<f64>]) -> f64 {
     let k = poly.len();
     if k < 3 {

@@ -1,5 +1,6 @@
 //! Planar frames and 2D polygon helpers used for decals (spalling regions,
-//! fiducials) and their exact ground truth.
+//! fiducials) and their exact ground truth (areas: the workspace's one
+//! shoelace, `sim_geometry::area::shoelace_area`).
 
 use nalgebra::{Point2, Point3, Unit, Vector3};
 
@@ -50,21 +51,6 @@ impl PlaneFrame {
     }
 }
 
-/// Shoelace area of a simple polygon (absolute value, square units).
-pub fn polygon_area(poly: &[Point2<f64>]) -> f64 {
-    let n = poly.len();
-    if n < 3 {
-        return 0.0;
-    }
-    let twice: f64 = (0..n)
-        .map(|i| {
-            let (a, b) = (poly[i], poly[(i + 1) % n]);
-            a.x * b.y - b.x * a.y
-        })
-        .sum();
-    0.5 * twice.abs()
-}
-
 /// Even-odd point-in-polygon test (points exactly on an edge may go either way).
 pub fn point_in_polygon(poly: &[Point2<f64>], p: &Point2<f64>) -> bool {
     let n = poly.len();
@@ -95,7 +81,7 @@ mod tests {
     use approx::assert_relative_eq;
 
     #[test]
-    fn shoelace_and_point_in_polygon() {
+    fn point_in_polygon_and_bounds() {
         let l = [
             Point2::new(0.0, 0.0),
             Point2::new(2.0, 0.0),
@@ -104,13 +90,9 @@ mod tests {
             Point2::new(1.0, 3.0),
             Point2::new(0.0, 3.0),
         ];
-        assert_relative_eq!(polygon_area(&l), 4.0, epsilon = 1e-15);
-        let rev: Vec<_> = l.iter().rev().copied().collect();
-        assert_relative_eq!(polygon_area(&rev), 4.0, epsilon = 1e-15);
         assert!(point_in_polygon(&l, &Point2::new(0.5, 2.5)));
         assert!(point_in_polygon(&l, &Point2::new(1.5, 0.5)));
         assert!(!point_in_polygon(&l, &Point2::new(1.5, 2.0)));
-        assert_eq!(polygon_area(&l[..2]), 0.0);
         assert_eq!(polygon_bounds(&l), Some((Point2::new(0.0, 0.0), Point2::new(2.0, 3.0))));
     }
 

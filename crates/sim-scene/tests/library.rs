@@ -2,9 +2,9 @@
 
 use approx::assert_relative_eq;
 use nalgebra::{Point2, Point3, Vector3};
+use sim_geometry::area::shoelace_area;
 use sim_geometry::camera::PinholeCamera;
 use sim_scene::library::{BridgeConfig, BridgeScene, bridge_abutment_with, fronto_parallel_pose, star_polygon};
-use sim_scene::plane::polygon_area;
 use sim_scene::render::project_world;
 use sim_scene::{RenderOptions, render_pinhole};
 
@@ -38,7 +38,7 @@ fn bridge_ground_truth_is_consistent() {
     }
     let s = &b.spalling;
     assert_eq!(s.parent_surface_id, b.abutment_id);
-    assert_relative_eq!(s.area_m2, polygon_area(&s.polygon), epsilon = 1e-15);
+    assert_relative_eq!(s.area_m2, shoelace_area(&s.polygon).abs(), epsilon = 1e-15);
     assert!(s.area_m2 > 0.3 && s.area_m2 < 0.8 * std::f64::consts::PI * 0.25, "area {}", s.area_m2);
     let names: Vec<&str> = b.scene.surfaces().iter().map(|s| s.name.as_str()).collect();
     assert!(names.contains(&"pier") && names.contains(&"spalling") && names.contains(&"fiducial-2"));

@@ -147,5 +147,5 @@ fn spalling_pixel_area_matches_area_over_gsd_squared() {
     assert!((got - expected).abs() / expected < 0.02, "pixels {got} vs {expected}");
     // The exposed boundary lies on the wall plane and encloses the exact area.
     assert!(s.boundary_world.iter().all(|p| p.x.abs() < 1e-12));
-    assert_relative_eq!(s.area_m2, sim_scene::plane::polygon_area(&s.polygon), epsilon = 1e-15);
+    assert_relative_eq!(s.area_m2, sim_geometry::area::shoelace_area(&s.polygon).abs(), epsilon = 1e-15);
 }

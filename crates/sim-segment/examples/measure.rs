@@ -2,7 +2,6 @@
 //! `cargo run --release -p sim-segment --example measure -- <grabcut|crackforest> <backend> [limit]`
 use sim_segment::eval::{EvalConfig, run_with};
 use sim_segment::{Mode, Segmenter};
-use std::path::PathBuf;
 
 fn backend(name: &str) -> Option<Box<dyn Segmenter>> {
     Some(match name {
@@ -80,9 +79,7 @@ fn main() {
     let ds = args.get(1).cloned().unwrap_or_else(|| "grabcut".into());
     let be = args.get(2).cloned().unwrap_or_else(|| "default".into());
     let limit = args.get(3).and_then(|s| s.parse().ok());
-    let root = std::env::var("SIM_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
+    let root = sim_data::root();
     let _ = opencv::core::set_num_threads(1);
     let Some(seg) = backend(&be) else {
         eprintln!("unknown backend {be}");

@@ -80,21 +80,6 @@ pub fn extract_regions(mask: &Mask, tol: f64) -> Result<Vec<Region>, SegmentErro
             pixel_area: comp_area.get(&l).copied().unwrap_or(0),
         });
     }
-    regions.sort_by(|a, b| b.pixel_area.cmp(&a.pixel_area));
+    regions.sort_by_key(|r| std::cmp::Reverse(r.pixel_area));
     Ok(regions)
-}
-
-/// Shoelace area of a polygon (px^2), as used for the thesis' area measurement.
-pub fn polygon_area(poly: &[(f64, f64)]) -> f64 {
-    let n = poly.len();
-    if n < 3 {
-        return 0.0;
-    }
-    let s: f64 = (0..n)
-        .map(|i| {
-            let (a, b) = (poly[i], poly[(i + 1) % n]);
-            a.0 * b.1 - b.0 * a.1
-        })
-        .sum();
-    s.abs() / 2.0
 }

@@ -51,7 +51,7 @@ pub fn gray_from_mat(m: &Mat) -> Result<(u32, u32, Vec<u8>), SegmentError> {
     if m.typ() != core::CV_8UC1 {
         return Err(SegmentError::BadImage(format!("want CV_8UC1, got type {}", m.typ())));
     }
-    let m = if m.is_continuous() { m.try_clone()? } else { m.try_clone()? };
+    let m = m.try_clone()?; // a continuous copy
     Ok((m.cols() as u32, m.rows() as u32, m.data_bytes()?.to_vec()))
 }
 
@@ -99,13 +99,5 @@ pub fn resize_f32(w: u32, h: u32, data: &[f32], nw: u32, nh: u32) -> Result<Vec<
     src.data_typed_mut::<f32>()?.copy_from_slice(data);
     let mut dst = Mat::default();
     imgproc::resize(&src, &mut dst, core::Size::new(nw as i32, nh as i32), 0.0, 0.0, imgproc::INTER_LINEAR)?;
-    Ok(dst.data_typed::<f32>()?.to_vec())
-}
-
-/// Euclidean distance (px) of every pixel to the nearest zero pixel of `bin` (non-zero = inside).
-pub fn distance_transform(w: u32, h: u32, bin: &[u8]) -> Result<Vec<f32>, SegmentError> {
-    let src = gray_to_mat(w, h, bin)?;
-    let mut dst = Mat::default();
-    imgproc::distance_transform(&src, &mut dst, imgproc::DIST_L2, imgproc::DIST_MASK_PRECISE, core::CV_32F)?;
     Ok(dst.data_typed::<f32>()?.to_vec())
 }

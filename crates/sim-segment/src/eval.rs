@@ -9,8 +9,10 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use sim_measure::{Outside, distance_transform};
+
 use crate::Segmenter;
-use crate::cvutil::{distance_transform, load_image, load_mask};
+use crate::cvutil::{load_image, load_mask};
 use crate::error::SegmentError;
 use crate::metrics::{area_ratio, boundary_f, iou};
 use crate::types::{Mask, Mode, Seed, SegmentInput};
@@ -106,7 +108,7 @@ pub fn dataset_pairs(dir: &Path) -> Result<Vec<(String, PathBuf, PathBuf)>, Segm
 
 /// The interior point of `region` farthest from its boundary (image border counts as
 /// boundary) and that distance; None if the region is empty.
-pub fn farthest_interior(region: &[u8], w: u32, h: u32) -> Result<Option<(u32, u32, f32)>, SegmentError> {
+pub fn farthest_interior(region: &[u8], w: u32, h: u32) -> Option<(u32, u32, f32)> {
     let (pw, ph) = (w + 2, h + 2);
     let mut pad = vec![0u8; (pw * ph) as usize];
     for y in 0..h {
@@ -114,17 +116,17 @@ pub fn farthest_interior(region: &[u8], w: u32, h: u32) -> Result<Option<(u32, u
             pad[((y + 1) * pw + x + 1) as usize] = if region[(y * w + x) as usize] != 0 { 255 } else { 0 };
         }
     }
-    let dt = distance_transform(pw, ph, &pad)?;
+    let dt = distance_transform(pw as usize, ph as usize, |i| pad[i] != 0, Outside::Ignored);
     let mut best: Option<(u32, u32, f32)> = None;
     for y in 0..h {
         for x in 0..w {
-            let d = dt[((y + 1) * pw + x + 1) as usize];
+            let d = dt[((y + 1) * pw + x + 1) as usize] as f32;
             if d > 0.0 && best.is_none_or(|b| d > b.2) {
                 best = Some((x, y, d));
             }
         }
     }
-    Ok(best)
+    best
 }
 
 /// The largest 8-connected component of the non-zero pixels of `m` as a 0/1 map, with
@@ -170,7 +172,7 @@ pub fn largest_component(m: &[u8], w: u32, h: u32) -> Option<(Vec<u8>, usize)> {
 pub fn next_click(pred: Option<&Mask>, gt: &Mask) -> Result<Option<Seed>, SegmentError> {
     let (w, h) = (gt.width(), gt.height());
     let Some(pred) = pred else {
-        return Ok(farthest_interior(gt.data(), w, h)?.map(|(x, y, _)| Seed::pos(x, y)));
+        return Ok(farthest_interior(gt.data(), w, h).map(|(x, y, _)| Seed::pos(x, y)));
     };
     let fnm: Vec<u8> = gt.data().iter().zip(pred.data()).map(|(&g, &p)| g & (1 - p)).collect();
     let fpm: Vec<u8> = gt.data().iter().zip(pred.data()).map(|(&g, &p)| p & (1 - g)).collect();
@@ -180,36 +182,7 @@ pub fn next_click(pred: Option<&Mask>, gt: &Mask) -> Result<Option<Seed>, Segmen
         (None, Some(b)) => (b.0, false),
         (None, None) => return Ok(None),
     };
-    Ok(farthest_interior(&region, w, h)?.map(|(x, y, _)| if positive { Seed::pos(x, y) } else { Seed::neg(x, y) }))
-}
-
-#[cfg(test)]
-mod click_tests {
-    use super::*;
-
-    #[test]
-    fn next_click_targets_the_largest_error_region() {
-        // Truth: a 20x20 square; the prediction misses its 3x3 corner (9 px, 2 px deep)
-        // and adds a 2x30 false-alarm strip (60 px, 1 px deep): the click is negative, in the strip.
-        let (w, h) = (60u32, 40u32);
-        let mut gt = Mask::zeros(w, h);
-        let mut pred = Mask::zeros(w, h);
-        for y in 5..25 {
-            for x in 5..25 {
-                gt.data_mut()[(y * w + x) as usize] = 1;
-                pred.data_mut()[(y * w + x) as usize] = u8::from(!(x < 8 && y < 8));
-            }
-        }
-        for y in 5..35 {
-            for x in 40..42 {
-                pred.data_mut()[(y * w + x) as usize] = 1;
-            }
-        }
-        let c = next_click(Some(&pred), &gt).expect("click").expect("not perfect");
-        assert!(!c.is_positive() && (40..42).contains(&c.x), "{c:?}");
-        assert_eq!(largest_component(&[1, 0, 1, 1], 4, 1).map(|r| r.1), Some(2));
-        assert!(next_click(Some(&gt), &gt).expect("click").is_none());
-    }
+    Ok(farthest_interior(&region, w, h).map(|(x, y, _)| if positive { Seed::pos(x, y) } else { Seed::neg(x, y) }))
 }
 
 /// Run the protocol on one image.
@@ -233,7 +206,7 @@ pub fn eval_image(
         let out = seg.segment(&input)?;
         total_ms += t.elapsed().as_secs_f64() * 1e3;
         ious.push(iou(&out.mask, gt));
-        bfs.push(boundary_f(&out.mask, gt, cfg.bf_tol)?);
+        bfs.push(boundary_f(&out.mask, gt, cfg.bf_tol));
         if k <= 5 {
             area5 = area_ratio(&out.mask, gt);
         }
@@ -305,4 +278,33 @@ pub fn run_with(dataset_dir: &Path, seg: &dyn Segmenter, cfg: &EvalConfig) -> Re
         config: cfg.clone(),
         per_image: per,
     })
+}
+
+#[cfg(test)]
+mod click_tests {
+    use super::*;
+
+    #[test]
+    fn next_click_targets_the_largest_error_region() {
+        // Truth: a 20x20 square; the prediction misses its 3x3 corner (9 px, 2 px deep)
+        // and adds a 2x30 false-alarm strip (60 px, 1 px deep): the click is negative, in the strip.
+        let (w, h) = (60u32, 40u32);
+        let mut gt = Mask::zeros(w, h);
+        let mut pred = Mask::zeros(w, h);
+        for y in 5..25 {
+            for x in 5..25 {
+                gt.data_mut()[(y * w + x) as usize] = 1;
+                pred.data_mut()[(y * w + x) as usize] = u8::from(!(x < 8 && y < 8));
+            }
+        }
+        for y in 5..35 {
+            for x in 40..42 {
+                pred.data_mut()[(y * w + x) as usize] = 1;
+            }
+        }
+        let c = next_click(Some(&pred), &gt).expect("click").expect("not perfect");
+        assert!(!c.is_positive() && (40..42).contains(&c.x), "{c:?}");
+        assert_eq!(largest_component(&[1, 0, 1, 1], 4, 1).map(|r| r.1), Some(2));
+        assert!(next_click(Some(&gt), &gt).expect("click").is_none());
+    }
 }

@@ -8,10 +8,13 @@
 //!   ([`thin`]); [`default_segmenter`] picks the best measured combination;
 //! * ONNX backends ([`onnx`]): click-map models (RITM-style) and two-stage prompt models
 //!   (SAM-style, Kirillov et al. 2023);
-//! * boundary extraction with holes ([`boundary`]);
+//! * boundary extraction with holes ([`boundary`]), image and mask codecs with
+//!   pixel budgets ([`codec`]), seeds given as pixels or 3D points projected
+//!   by Eq. 3.2 ([`seeds`]);
 //! * the click-protocol evaluator ([`eval`]) and metrics ([`metrics`]).
 
 pub mod boundary;
+pub mod codec;
 pub mod cvutil;
 pub mod error;
 pub mod eval;
@@ -20,6 +23,7 @@ pub mod grabcut;
 pub mod metrics;
 pub mod onnx;
 pub mod refine;
+pub mod seeds;
 pub mod superpixel;
 pub mod thin;
 pub mod types;

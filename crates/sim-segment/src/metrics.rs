@@ -1,8 +1,8 @@
 //! Mask metrics: IoU, area ratio and the boundary F-score with a pixel tolerance
 //! (Csurka et al. 2013 "BF score"; the crack literature's tolerant precision/recall).
 
-use crate::cvutil;
-use crate::error::SegmentError;
+use sim_measure::{Outside, distance_transform};
+
 use crate::types::Mask;
 
 /// Intersection over union; 1.0 when both masks are empty.
@@ -45,23 +45,25 @@ pub fn boundary_map(m: &Mask) -> Vec<u8> {
 }
 
 /// Boundary F-score with `tol` pixels tolerance; 1.0 when both boundaries are empty.
-pub fn boundary_f(pred: &Mask, gt: &Mask, tol: f32) -> Result<f64, SegmentError> {
+pub fn boundary_f(pred: &Mask, gt: &Mask, tol: f32) -> f64 {
     let (w, h) = (gt.width(), gt.height());
     let bp = boundary_map(pred);
     let bg = boundary_map(gt);
     let np = bp.iter().filter(|&&v| v != 0).count();
     let ng = bg.iter().filter(|&&v| v != 0).count();
     if np == 0 && ng == 0 {
-        return Ok(1.0);
+        return 1.0;
     }
     if np == 0 || ng == 0 {
-        return Ok(0.0);
+        return 0.0;
     }
     // Distance to the nearest boundary pixel: transform of the complement.
     let inv = |b: &[u8]| b.iter().map(|&v| if v != 0 { 0u8 } else { 255u8 }).collect::<Vec<u8>>();
-    let dg = cvutil::distance_transform(w, h, &inv(&bg))?;
-    let dp = cvutil::distance_transform(w, h, &inv(&bp))?;
-    let prec = bp.iter().zip(&dg).filter(|(b, d)| **b != 0 && **d <= tol).count() as f64 / np as f64;
-    let rec = bg.iter().zip(&dp).filter(|(b, d)| **b != 0 && **d <= tol).count() as f64 / ng as f64;
-    Ok(if prec + rec == 0.0 { 0.0 } else { 2.0 * prec * rec / (prec + rec) })
+    let dt = |b: &[u8]| distance_transform(w as usize, h as usize, |i| b[i] != 0, Outside::Ignored);
+    let dg = dt(&inv(&bg));
+    let dp = dt(&inv(&bp));
+    // Compared as f32, as the tolerance is given.
+    let prec = bp.iter().zip(&dg).filter(|(b, d)| **b != 0 && **d as f32 <= tol).count() as f64 / np as f64;
+    let rec = bg.iter().zip(&dp).filter(|(b, d)| **b != 0 && **d as f32 <= tol).count() as f64 / ng as f64;
+    if prec + rec == 0.0 { 0.0 } else { 2.0 * prec * rec / (prec + rec) }
 }

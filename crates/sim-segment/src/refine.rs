@@ -57,6 +57,7 @@ impl Models {
 /// band of `band` `hi`-pixels around its boundary; returns a 0/1 map at `hi`'s
 /// resolution. Seeds are painted as definite labels with radius `seed_radius`
 /// (`hi` pixels); outside `roi` is definite background.
+#[allow(clippy::too_many_arguments)] // the two resolutions and their derived data, all needed
 pub fn refine_band(
     lo: &WorkImage,
     low: &[u8],

@@ -27,10 +27,10 @@ pub fn validate(input: &SegmentInput<'_>, budget: u64) -> Result<(), SegmentErro
     if !input.seeds.iter().any(|s| s.is_positive()) {
         return Err(SegmentError::NoPositiveSeed);
     }
-    if let Some(m) = input.prev_mask {
-        if m.width() != w || m.height() != h {
-            return Err(SegmentError::MaskSize { got_w: m.width(), got_h: m.height(), want_w: w, want_h: h });
-        }
+    if let Some(m) = input.prev_mask
+        && (m.width() != w || m.height() != h)
+    {
+        return Err(SegmentError::MaskSize { got_w: m.width(), got_h: m.height(), want_w: w, want_h: h });
     }
     if let Some(r) = input.roi {
         if r.width == 0 || r.height == 0 {

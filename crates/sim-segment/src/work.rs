@@ -76,11 +76,14 @@ impl WorkImage {
     }
 }
 
+/// Entries of a [`Cache`], most recently used last.
+type Entries<T> = Mutex<Vec<((u64, u64), Arc<T>)>>;
+
 /// A tiny LRU of per-image derived data keyed by (content hash, parameter).
 #[derive(Debug)]
 pub struct Cache<T> {
     cap: usize,
-    items: Mutex<Vec<((u64, u64), Arc<T>)>>,
+    items: Entries<T>,
 }
 
 impl<T> Cache<T> {
@@ -112,13 +115,13 @@ impl<T> Cache<T> {
     where
         F: FnOnce() -> Result<T, SegmentError>,
     {
-        if let Ok(mut items) = self.items.lock() {
-            if let Some(i) = items.iter().position(|(k, _)| *k == key) {
-                let it = items.remove(i);
-                let v = it.1.clone();
-                items.push(it);
-                return Ok(v);
-            }
+        if let Ok(mut items) = self.items.lock()
+            && let Some(i) = items.iter().position(|(k, _)| *k == key)
+        {
+            let it = items.remove(i);
+            let v = it.1.clone();
+            items.push(it);
+            return Ok(v);
         }
         let v = Arc::new(make()?);
         if let Ok(mut items) = self.items.lock() {

@@ -1,24 +1,13 @@
 //! Real-data check on the GrabCut benchmark (skips when the data is missing, unless CI=true).
 
 use sim_segment::eval::{EvalConfig, run_with};
-use std::path::PathBuf;
-
-fn data_dir() -> PathBuf {
-    std::env::var("SIM_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")))
-}
 
 #[test]
 fn grabcut_default_backend_on_real_images() {
-    let dir = data_dir().join("grabcut");
-    if !dir.join("images").is_dir() {
-        if std::env::var("CI").as_deref() == Ok("true") {
-            panic!("no data at {} and CI=true", dir.display());
-        }
-        println!("skipped: no data at {}", dir.display());
+    let Some(dir) = sim_data::find("grabcut", "images").expect("data") else {
+        println!("skipped: no data at {}", sim_data::root().join("grabcut").display());
         return;
-    }
+    };
     let seg = sim_segment::default_segmenter();
     let cfg = EvalConfig { limit: Some(6), ..EvalConfig::default() };
     let r = run_with(&dir, &seg, &cfg).expect("eval");

@@ -1,6 +1,8 @@
 //! Synthetic-image tests: region backends, thin mode, errors, boundary extraction.
 
-use sim_segment::boundary::{extract_regions, polygon_area};
+use nalgebra::Point2;
+use sim_geometry::area::shoelace_area;
+use sim_segment::boundary::extract_regions;
 use sim_segment::eval::{EvalConfig, eval_image};
 use sim_segment::geodesic::GeodesicSegmenter;
 use sim_segment::grabcut::GrabCutSegmenter;
@@ -110,7 +112,7 @@ fn thin_mode_finds_line() {
     let seg = default_segmenter();
     let out =
         seg.segment(&SegmentInput { mode: Mode::ThinStructure, ..SegmentInput::new(&img, &seeds) }).expect("thin");
-    let f = sim_segment::metrics::boundary_f(&out.mask, &gt, 2.0).expect("bf");
+    let f = sim_segment::metrics::boundary_f(&out.mask, &gt, 2.0);
     let v = iou(&out.mask, &gt);
     assert!(f > 0.9 && v > 0.3, "BF {f} IoU {v}");
     // The disconnected line is not reached.
@@ -174,6 +176,8 @@ fn boundary_with_holes() {
     assert_eq!(regions[0].exterior.len(), 4, "square simplifies to 4 corners: {:?}", regions[0].exterior);
     assert_eq!(regions[1].pixel_area, 100);
     assert!(regions[1].holes.is_empty());
+    let polygon_area =
+        |p: &[(f64, f64)]| shoelace_area(&p.iter().map(|&(x, y)| Point2::new(x, y)).collect::<Vec<_>>()).abs();
     let outer = polygon_area(&regions[0].exterior);
     assert!((outer - 59.0 * 59.0).abs() < 1.0, "{outer}");
     // Hole polygon traces the background pixels' neighbours: about 21x21.

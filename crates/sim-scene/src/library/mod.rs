@@ -9,9 +9,10 @@ pub use bridge::{BridgeConfig, BridgeScene, WallScene, bridge_abutment, bridge_a
 use nalgebra::{Isometry3, Point2, Point3, Unit, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use sim_geometry::area::shoelace_area;
 
 use crate::error::SceneError;
-use crate::plane::{PlaneFrame, polygon_area};
+use crate::plane::PlaneFrame;
 use crate::procedural::{MARKER_CELLS, marker};
 use crate::render::look_at;
 use crate::scene::{SceneBuilder, TextureId};
@@ -93,7 +94,7 @@ pub fn add_spalling(
     polygon: Vec<Point2<f64>>,
 ) -> Result<SpallingRegion, SceneError> {
     let frame = decal_frame(center, outward, &Vector3::z())?;
-    let area_m2 = polygon_area(&polygon);
+    let area_m2 = shoelace_area(&polygon).abs();
     if area_m2.is_nan() || area_m2 <= 0.0 {
         return Err(SceneError::invalid("spalling polygon has zero area"));
     }
