@@ -13,17 +13,15 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
+use sim_client::Sign;
 use sim_kit::CancellationToken;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
+use sim_kit::principal::{Principal, Role, Verifier};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
 use sim_segment::eval::{EvalConfig, run_with};
-use sim_segment::{Image, Mode, SegmentError, SegmentInput, SegmentOutput, Segmenter};
-use sim_segmentation::segment::codec;
-use tonic::service::Interceptor;
+use sim_segment::{Image, Mode, SegmentError, SegmentInput, SegmentOutput, Segmenter, codec};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
-use tonic::{Request, Status};
 
 const SECRET: &[u8] = b"sim-bench-segmentation-secret";
 
@@ -45,21 +43,6 @@ pub struct Args {
     /// Only the first N images (sorted by name).
     #[arg(long)]
     pub limit: Option<usize>,
-}
-
-#[derive(Clone)]
-struct Sign(Principal);
-
-impl Interceptor for Sign {
-    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
-        let mut h = http::HeaderMap::new();
-        self.0.sign_into(SECRET, &mut h);
-        for key in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-            let v = h.get(key).and_then(|v| v.to_str().ok()).unwrap_or_default();
-            req.metadata_mut().insert(key, v.parse().map_err(|_| Status::internal("principal header"))?);
-        }
-        Ok(req)
-    }
 }
 
 type Client = SegmentationServiceClient<InterceptedService<Channel, Sign>>;
@@ -96,10 +79,10 @@ impl GrpcSegmenter {
     fn image_png(&self, img: &Image) -> Result<Vec<u8>, SegmentError> {
         let key = img.content_hash();
         let mut cache = self.png.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((k, png)) = cache.as_ref() {
-            if *k == key {
-                return Ok(png.clone());
-            }
+        if let Some((k, png)) = cache.as_ref()
+            && *k == key
+        {
+            return Ok(png.clone());
         }
         let png = codec::encode_image(img)?;
         *cache = Some((key, png.clone()));
@@ -168,7 +151,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let serving = tokio::spawn(server.serve(listener, shutdown.clone()));
     let channel = tonic::transport::Endpoint::from_shared(format!("http://{addr}"))?.connect_lazy();
     let p = Principal { subject: "tokens/sim-bench".into(), role: Role::Inspector, sites: vec![], issued_at: 0 };
-    let client = SegmentationServiceClient::with_interceptor(channel, Sign(p))
+    let client = SegmentationServiceClient::with_interceptor(channel, Sign::new(p, SECRET))
         .max_decoding_message_size(config.server.max_message_bytes)
         .max_encoding_message_size(config.server.max_message_bytes);
     let name = if args.backend.is_empty() { config.backend.clone() } else { args.backend.clone() };

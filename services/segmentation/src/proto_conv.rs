@@ -1,45 +1,65 @@
-//! Conversion between `sim.v1` measurement messages and the [`crate::measure`] types.
+//! The one place `sim.v1` messages meet the library types of `sim-measure`
+//! and `sim-segment` (requests are validated first, in [`crate::validate`]).
 
 use nalgebra::{Point2, Point3};
-use sim_geometry::camera::{Distortion, PinholeCamera};
-use sim_geometry::mesh::TriMesh;
 use sim_kit::convert::point3_to_pb;
-use sim_kit::service_error::InvalidRequest;
+use sim_kit::names::AssetName;
+use sim_measure::{AreaMeasurement, AssetInfo, CrackMeasurement, plane_equation};
 use sim_proto::v1 as pb;
+use sim_segment::Mode;
+use sim_segment::boundary::Region;
+use sim_segment::codec::Encoding;
+use sim_segment::seeds::{RejectedSeed, Rejection};
 
-use crate::Error;
-use crate::measure::{AreaMeasurement, crack::CrackMeasurement, plane_equation};
+/// The declared encoding of a validated `EncodedImage` (PNG or JPEG).
+pub(crate) fn encoding(e: i32) -> Encoding {
+    if e == pb::ImageEncoding::Png as i32 { Encoding::Png } else { Encoding::Jpeg }
+}
 
-/// Intrinsics (already validated by `convert::pinhole`) as a camera model.
-pub fn camera(k: &pb::PinholeIntrinsics) -> PinholeCamera {
-    let d = k.distortion.as_ref().map_or(Distortion::NONE, |d| Distortion {
-        k1: d.k1,
-        k2: d.k2,
-        p1: d.p1,
-        p2: d.p2,
-        k3: d.k3,
-    });
-    PinholeCamera { fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy, width: k.width, height: k.height, distortion: d }
+pub(crate) fn mode(m: pb::SegmentationMode) -> Mode {
+    match m {
+        pb::SegmentationMode::ThinStructure => Mode::ThinStructure,
+        pb::SegmentationMode::Region | pb::SegmentationMode::Unspecified => Mode::Region,
+    }
 }
 
 /// Pixel ring.
-pub fn ring2(p: &pb::Polygon2) -> Vec<Point2<f64>> {
+pub(crate) fn ring2(p: &pb::Polygon2) -> Vec<Point2<f64>> {
     p.points.iter().map(|q| Point2::new(q.x, q.y)).collect()
 }
 
-/// The request's mesh as a validated `TriMesh`. A named mesh frame must be the
-/// camera pose's `to_frame` (the frame the rays are cast in).
-pub fn mesh(m: &pb::Mesh, surface_frame: &str) -> Result<TriMesh, Error> {
-    if !m.frame.is_empty() && m.frame != surface_frame {
-        return Err(InvalidRequest::Other(format!(
-            "mesh.frame: {:?} is not the camera pose's to_frame {surface_frame:?}",
-            m.frame
-        ))
-        .into());
+/// A map asset as `sim_measure::surface` sees it.
+pub(crate) fn asset_info(a: &pb::MapAsset) -> AssetInfo {
+    AssetInfo {
+        name: a.name.clone(),
+        id: AssetName::parse("asset", &a.name).map(|n| n.asset().to_string()).unwrap_or_default(),
+        media_type: a.media_type.clone(),
+        created: a.create_time.as_ref().map_or((0, 0), |t| (t.seconds, t.nanos)),
+        sha256: a.sha256.clone(),
+        size_bytes: u64::try_from(a.size_bytes).unwrap_or(u64::MAX),
     }
-    let vertices = m.vertices.chunks_exact(3).map(|c| Point3::new(c[0], c[1], c[2])).collect();
-    let triangles = m.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    TriMesh::new(vertices, triangles).map_err(|e| InvalidRequest::Other(format!("mesh: {e}")).into())
+}
+
+fn polygon(points: &[(f64, f64)]) -> pb::Polygon2 {
+    pb::Polygon2 { points: points.iter().map(|&(x, y)| pb::Point2 { x, y }).collect() }
+}
+
+pub(crate) fn region(r: &Region) -> pb::Region {
+    pb::Region {
+        exterior: Some(polygon(&r.exterior)),
+        holes: r.holes.iter().map(|h| polygon(h)).collect(),
+        pixel_area: i64::try_from(r.pixel_area).unwrap_or(i64::MAX),
+    }
+}
+
+pub(crate) fn rejected(r: &RejectedSeed) -> pb::RejectedSeed {
+    let reason = match r.reason {
+        Rejection::OutsideImage => pb::SeedRejection::OutsideImage,
+        Rejection::BehindCamera => pb::SeedRejection::BehindCamera,
+        Rejection::OutsideRegionOfInterest => pb::SeedRejection::OutsideRegionOfInterest,
+    };
+    let pixel = r.pixel.map(|p| pb::Point2 { x: p.x, y: p.y });
+    pb::RejectedSeed { index: i32::try_from(r.index).unwrap_or(i32::MAX), reason: reason as i32, pixel }
 }
 
 fn ring3(points: &[Point3<f64>]) -> pb::Ring3 {
@@ -47,7 +67,7 @@ fn ring3(points: &[Point3<f64>]) -> pb::Ring3 {
 }
 
 /// The 3D boundary as a `Polygon3` in `frame`.
-pub fn polygon3(m: &AreaMeasurement, frame: &str) -> pb::Polygon3 {
+pub(crate) fn polygon3(m: &AreaMeasurement, frame: &str) -> pb::Polygon3 {
     pb::Polygon3 {
         frame: frame.into(),
         exterior: Some(ring3(&m.exterior)),
@@ -56,7 +76,7 @@ pub fn polygon3(m: &AreaMeasurement, frame: &str) -> pb::Polygon3 {
 }
 
 /// Fills a `MeasureResponse` (rays of the crack pass are added to the totals).
-pub fn response(m: &AreaMeasurement, crack: Option<&CrackMeasurement>, frame: &str) -> pb::MeasureResponse {
+pub(crate) fn response(m: &AreaMeasurement, crack: Option<&CrackMeasurement>, frame: &str) -> pb::MeasureResponse {
     let (n, offset) = plane_equation(&m.plane);
     let (extra_total, extra_missed) = crack.map_or((0, 0), |c| (c.rays_total, c.rays_missed));
     let clamp = |v: usize| i32::try_from(v).unwrap_or(i32::MAX);
@@ -79,4 +99,21 @@ pub fn response(m: &AreaMeasurement, crack: Option<&CrackMeasurement>, frame: &s
         annotation: None,
         surface_area_m2: m.surface_area_m2,
     }
+}
+
+/// The annotation to store for a measurement: the request's fields plus the
+/// measured geometry and sizes.
+pub(crate) fn annotation(
+    mut a: pb::Annotation,
+    m: &AreaMeasurement,
+    crack: Option<&CrackMeasurement>,
+    frame: &str,
+) -> pb::Annotation {
+    a.geometry = Some(pb::annotation::Geometry::Boundary(polygon3(m, frame)));
+    a.area_m2 = m.area_m2;
+    if let Some(c) = crack {
+        a.length_m = c.length_m;
+        a.max_width_mm = c.max_width_mm;
+    }
+    a
 }

@@ -6,34 +6,17 @@ use std::future::Future;
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 
+use sim_client::Sign;
 use sim_kit::CancellationToken;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
+use sim_kit::principal::{Principal, Role, Verifier};
 use sim_proto::v1 as pb;
 use sim_proto::v1::map_store_service_server::{MapStoreService, MapStoreServiceServer};
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
-use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 use tonic::{Code, Request, Response, Status, Streaming};
 
 const SECRET: &[u8] = b"segmentation-test-secret";
-
-#[derive(Clone)]
-struct Sign(Option<Principal>);
-
-impl Interceptor for Sign {
-    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
-        if let Some(p) = &self.0 {
-            let mut h = http::HeaderMap::new();
-            p.sign_into(SECRET, &mut h);
-            for key in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-                let v = h.get(key).and_then(|v| v.to_str().ok()).unwrap_or_default();
-                req.metadata_mut().insert(key, v.parse().map_err(|_| Status::internal("header"))?);
-            }
-        }
-        Ok(req)
-    }
-}
 
 /// Only CreateAnnotation; it verifies the forwarded principal like the real store.
 #[derive(Clone)]
@@ -131,8 +114,7 @@ impl Harness {
             .add_service(MapStoreServiceServer::new(store.clone()));
         tokio::spawn(store_server.serve(l, shutdown.clone()));
 
-        let mut config = sim_segmentation::Config::default();
-        config.map_store_url = format!("http://{store_addr}");
+        let config = sim_segmentation::Config { map_store_url: format!("http://{store_addr}"), ..Default::default() };
         let (l, addr) = sim_kit::server::bind("127.0.0.1:0").await.expect("bind");
         let server = sim_segmentation::build(&config, Verifier::new(SECRET.to_vec()));
         tokio::spawn(server.serve(l, shutdown.clone()));
@@ -147,7 +129,7 @@ impl Harness {
             sites: sites.iter().map(|s| s.to_string()).collect(),
             issued_at: 0,
         };
-        SegmentationServiceClient::with_interceptor(self.channel.clone(), Sign(Some(p)))
+        SegmentationServiceClient::with_interceptor(self.channel.clone(), Sign::new(p, SECRET))
     }
 }
 
@@ -204,7 +186,7 @@ async fn typed_errors_over_grpc() {
     let h = Harness::start().await;
     let mut c = h.client(&["s1"]);
     // No principal: UNAUTHENTICATED.
-    let mut anon = SegmentationServiceClient::with_interceptor(h.channel.clone(), Sign(None));
+    let mut anon = SegmentationServiceClient::with_interceptor(h.channel.clone(), Sign::anonymous());
     assert_eq!(anon.measure(request()).await.expect_err("anon").code(), Code::Unauthenticated);
     // The wall behind the camera: every ray misses.
     let mut r = request();

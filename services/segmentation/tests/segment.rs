@@ -2,35 +2,20 @@
 //! interceptor, synthetic images with pixel and 3D seeds, and typed errors.
 
 use nalgebra::Isometry3;
+use sim_client::Sign;
 use sim_kit::CancellationToken;
 use sim_kit::convert::rigid_to_pb;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
+use sim_kit::principal::{Principal, Role, Verifier};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
-use sim_segmentation::segment::codec::decode_mask_png;
-use tonic::service::Interceptor;
+use sim_segmentation::sim_segment::codec::decode_mask_png;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
-use tonic::{Code, Request, Status};
+use tonic::{Code, Status};
 
 const SECRET: &[u8] = b"segment-test-secret";
 const W: u32 = 160;
 const H: u32 = 120;
-
-#[derive(Clone)]
-struct Sign(Principal);
-
-impl Interceptor for Sign {
-    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
-        let mut h = http::HeaderMap::new();
-        self.0.sign_into(SECRET, &mut h);
-        for key in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-            let v = h.get(key).and_then(|v| v.to_str().ok()).unwrap_or_default();
-            req.metadata_mut().insert(key, v.parse().map_err(|_| Status::internal("header"))?);
-        }
-        Ok(req)
-    }
-}
 
 type Client = SegmentationServiceClient<InterceptedService<Channel, Sign>>;
 
@@ -40,7 +25,8 @@ async fn start(config: sim_segmentation::Config) -> (Client, CancellationToken) 
     tokio::spawn(sim_segmentation::build(&config, Verifier::new(SECRET.to_vec())).serve(l, shutdown.clone()));
     let channel = tonic::transport::Endpoint::from_shared(format!("http://{addr}")).expect("url").connect_lazy();
     let p = Principal { subject: "tokens/t1".into(), role: Role::Inspector, sites: vec!["s1".into()], issued_at: 0 };
-    let client = SegmentationServiceClient::with_interceptor(channel, Sign(p)).max_decoding_message_size(64 << 20);
+    let client =
+        SegmentationServiceClient::with_interceptor(channel, Sign::new(p, SECRET)).max_decoding_message_size(64 << 20);
     (client, shutdown)
 }
 
@@ -168,7 +154,7 @@ async fn three_d_seeds_and_the_hmci_alignment() {
     req.projection = projection(None);
     let r = c.segment(req).await.expect("segment").into_inner();
     assert_eq!(r.seed_pixels, vec![pb::Point2 { x: 80.0, y: 60.0 }]);
-    let reasons: Vec<_> = r.rejected_seeds.iter().map(|s| (s.index, s.reason, s.pixel.clone())).collect();
+    let reasons: Vec<_> = r.rejected_seeds.iter().map(|s| (s.index, s.reason, s.pixel)).collect();
     assert_eq!(
         reasons,
         vec![
@@ -201,9 +187,7 @@ async fn three_d_seeds_and_the_hmci_alignment() {
 
 #[tokio::test]
 async fn bad_input_is_typed() {
-    let mut config = sim_segmentation::Config::default();
-    config.max_image_pixels = 100_000;
-    let (mut c, stop) = start(config).await;
+    let (mut c, stop) = start(sim_segmentation::Config { max_image_pixels: 100_000, ..Default::default() }).await;
     let code =
         |r: Result<tonic::Response<pb::SegmentResponse>, Status>| r.map(|_| Code::Ok).unwrap_or_else(|e| e.code());
     // Corrupt image: a PNG header with garbage after it.

@@ -1,59 +1,32 @@
 //! Segment on a real GrabCut-benchmark image through gRPC (click protocol rounds).
-//! Prints "skipped: no data" when $SIM_DATA_DIR (default ../shared/data from the
-//! workspace root) has no grabcut set, unless CI=true.
+//! Prints "skipped: no data" when the shared data (`sim_data::root`) has no
+//! grabcut set, unless CI=true.
 
-use std::path::PathBuf;
-
+use sim_client::Sign;
 use sim_kit::CancellationToken;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
+use sim_kit::principal::{Principal, Role, Verifier};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
+use sim_segment::codec;
 use sim_segment::eval::{dataset_pairs, next_click};
 use sim_segment::metrics::iou;
-use sim_segmentation::segment::codec;
-use tonic::service::Interceptor;
-use tonic::{Request, Status};
 
 const SECRET: &[u8] = b"segment-data-secret";
 
-#[derive(Clone)]
-struct Sign(Principal);
-
-impl Interceptor for Sign {
-    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
-        let mut h = http::HeaderMap::new();
-        self.0.sign_into(SECRET, &mut h);
-        for key in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-            let v = h.get(key).and_then(|v| v.to_str().ok()).unwrap_or_default();
-            req.metadata_mut().insert(key, v.parse().map_err(|_| Status::internal("header"))?);
-        }
-        Ok(req)
-    }
-}
-
-fn data_dir() -> PathBuf {
-    std::env::var("SIM_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")))
-}
-
 #[tokio::test]
 async fn grabcut_image_over_grpc() {
-    let dir = data_dir().join("grabcut");
-    if !dir.join("images").is_dir() {
-        if std::env::var("CI").as_deref() == Ok("true") {
-            panic!("no data at {} and CI=true", dir.display());
-        }
-        println!("skipped: no data at {}", dir.display());
+    let Some(dir) = sim_data::find("grabcut", "images").expect("data") else {
+        println!("skipped: no data at {}", sim_data::root().join("grabcut").display());
         return;
-    }
+    };
     let shutdown = CancellationToken::new();
     let (l, addr) = sim_kit::server::bind("127.0.0.1:0").await.expect("bind");
     let config = sim_segmentation::Config::default();
     tokio::spawn(sim_segmentation::build(&config, Verifier::new(SECRET.to_vec())).serve(l, shutdown.clone()));
     let channel = tonic::transport::Endpoint::from_shared(format!("http://{addr}")).expect("url").connect_lazy();
     let p = Principal { subject: "tokens/t1".into(), role: Role::Inspector, sites: vec![], issued_at: 0 };
-    let mut c = SegmentationServiceClient::with_interceptor(channel, Sign(p)).max_decoding_message_size(64 << 20);
+    let mut c =
+        SegmentationServiceClient::with_interceptor(channel, Sign::new(p, SECRET)).max_decoding_message_size(64 << 20);
 
     let pairs = dataset_pairs(&dir).expect("pairs");
     let (name, image_path, mask_path) = pairs.first().expect("one image");

@@ -13,7 +13,7 @@ use std::time::Instant;
 use serde_json::{Value, json};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
-use sim_segmentation::segment::codec;
+use sim_segmentation::sim_segment::codec;
 use sim_segmentation::sim_segment::eval::{dataset_pairs, next_click};
 use sim_segmentation::sim_segment::{Image, Mask, cvutil, metrics};
 use tonic::transport::Channel;

@@ -16,19 +16,19 @@ use sim_segment::{Mode, Segmenter, geodesic, superpixel, thin};
 use crate::Error;
 
 /// The mode-dispatching default.
-pub const DEFAULT: &str = "default";
+pub(crate) const DEFAULT: &str = "default";
 /// The ONNX model backend (needs a manifest).
-pub const ONNX: &str = "onnx";
+pub(crate) const ONNX: &str = "onnx";
 
 type Shared = Arc<dyn Segmenter>;
 
-fn shared_model(s: impl Segmenter + 'static) -> Shared {
+fn shared(s: impl Segmenter + 'static) -> Shared {
     Arc::new(s)
 }
 
 /// Backend instances, built once per server so their per-image caches are
 /// shared by the rounds of a session.
-pub struct Backends {
+pub(crate) struct Backends {
     default_name: String,
     fixed: Vec<(&'static str, Shared)>,
     manifest: Option<PathBuf>,
@@ -42,10 +42,7 @@ impl std::fmt::Debug for Backends {
 }
 
 impl Backends {
-    pub fn new(default_name: &str, manifest: Option<PathBuf>) -> Self {
-        fn shared(s: impl Segmenter + 'static) -> Shared {
-            Arc::new(s)
-        }
+    pub(crate) fn new(default_name: &str, manifest: Option<PathBuf>) -> Self {
         let fixed = vec![
             ("geo-grabcut", shared(GrabCutSegmenter::hybrid())),
             ("thin", shared(thin::ThinSegmenter::default())),
@@ -59,7 +56,7 @@ impl Backends {
     }
 
     /// Every name a request may give.
-    pub fn names(&self) -> Vec<&str> {
+    pub(crate) fn names(&self) -> Vec<&str> {
         let mut v = vec![DEFAULT];
         v.extend(self.fixed.iter().map(|(n, _)| *n));
         if self.manifest.is_some() {
@@ -69,7 +66,7 @@ impl Backends {
     }
 
     /// The backend named by the configuration, if it is a known name.
-    pub fn check_default(&self) -> Result<(), String> {
+    pub(crate) fn check_default(&self) -> Result<(), String> {
         if self.names().contains(&self.default_name.as_str()) {
             Ok(())
         } else {
@@ -82,7 +79,7 @@ impl Backends {
     }
 
     /// The backend for a request's `backend` field (empty = the configured default).
-    pub fn select(&self, requested: &str, mode: Mode) -> Result<Shared, Error> {
+    pub(crate) fn select(&self, requested: &str, mode: Mode) -> Result<Shared, Error> {
         let name = if requested.is_empty() { self.default_name.as_str() } else { requested };
         let found = match name {
             DEFAULT => self.fixed(if mode == Mode::ThinStructure { "thin" } else { "geo-grabcut" }),
@@ -90,7 +87,7 @@ impl Backends {
             ONNX => {
                 return Err(Error::BackendUnavailable {
                     name: ONNX.into(),
-                    message: format!("no model manifest is configured ({})", crate::MODEL_MANIFEST_ENV),
+                    message: format!("no model manifest is configured ({})", sim_kit::env::SEGMENTATION_MODEL_MANIFEST),
                 });
             }
             n => self.fixed(n),
@@ -116,8 +113,8 @@ impl Backends {
             let _s = tracing::info_span!("segmentation.segment.load_model", path = %path.display()).entered();
             let kind = Manifest::load(path).map_err(|e| e.to_string())?.kind;
             let seg: Shared = match kind {
-                ModelKind::ClickMap => shared_model(ClickMapSegmenter::load(path).map_err(|e| e.to_string())?),
-                ModelKind::Prompt => shared_model(PromptSegmenter::load(path).map_err(|e| e.to_string())?),
+                ModelKind::ClickMap => shared(ClickMapSegmenter::load(path).map_err(|e| e.to_string())?),
+                ModelKind::Prompt => shared(PromptSegmenter::load(path).map_err(|e| e.to_string())?),
             };
             tracing::info!(backend = seg.name(), "ONNX segmentation model loaded");
             Ok(seg)
