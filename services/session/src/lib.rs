@@ -14,7 +14,6 @@
 
 pub mod bus;
 mod connection;
-pub mod env;
 mod error;
 mod frames;
 mod hub;
@@ -38,6 +37,12 @@ use sim_proto::v1::session_service_server::SessionServiceServer;
 pub use error::Error;
 pub use outbox::Stats;
 
+/// The session's variables are named in [`sim_kit::env`]; `sim` reads this one
+/// through the session crate.
+pub mod env {
+    pub use sim_kit::env::NATS_URL;
+}
+
 /// Session service configuration.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "sim-session", about = "SIM session service: live collaboration in one shared frame")]
@@ -53,28 +58,35 @@ pub struct Config {
     #[arg(long, env = sim_kit::env::MAP_STORE_URL, default_value = "http://127.0.0.1:50052")]
     pub map_store_url: String,
 
-    /// NATS URL for fan-out between replicas; empty = in-process bus (one replica).
-    #[arg(long, env = env::NATS_URL, default_value = "")]
+    /// NATS URL for fan-out between replicas (`nats://127.0.0.1:4222`); empty =
+    /// in-process bus (one replica).
+    #[arg(long, env = sim_kit::env::NATS_URL, default_value = "")]
     pub nats_url: String,
 
     /// Deployment prefix of NATS subjects and streams (letters, digits, '-', '_').
-    #[arg(long, env = env::NATS_PREFIX, default_value = nats::DEFAULT_PREFIX)]
+    #[arg(long, env = sim_kit::env::NATS_PREFIX, default_value = nats::DEFAULT_PREFIX)]
     pub nats_prefix: String,
 
-    /// Events kept per session for resuming clients.
-    #[arg(long, env = env::REPLAY_LOG, default_value_t = 1024)]
+    /// Events kept per session for resuming clients (`resume_after_seq`); also
+    /// the `max_messages` of each session's JetStream stream.
+    #[arg(long, env = sim_kit::env::SESSION_REPLAY_LOG, default_value_t = 1024)]
     pub replay_log: usize,
 
-    /// Undelivered events per participant before it is resynchronised by snapshot.
-    #[arg(long, env = env::OUTBOX_EVENTS, default_value_t = 512)]
+    /// Undelivered events per participant before it is treated as stalled: its
+    /// queue is dropped and it gets a fresh snapshot.
+    #[arg(long, env = sim_kit::env::SESSION_OUTBOX_EVENTS, default_value_t = 512)]
     pub outbox_events: usize,
 
-    /// Milliseconds between two pose batches to one participant.
-    #[arg(long, env = env::POSE_INTERVAL_MS, default_value_t = 4)]
+    /// Milliseconds between two pose batches to one participant: waiting poses
+    /// (the latest of each sender) leave together, so a large session costs
+    /// each receiver at most 1000/N messages per second; 0 sends as fast as
+    /// the receiver reads.
+    #[arg(long, env = sim_kit::env::SESSION_POSE_INTERVAL_MS, default_value_t = 4)]
     pub pose_interval_ms: u64,
 
-    /// Seconds an empty session is kept.
-    #[arg(long, env = env::IDLE_SECS, default_value_t = 300)]
+    /// Seconds an empty session (no local participant) is kept before its state
+    /// and replay log are dropped.
+    #[arg(long, env = sim_kit::env::SESSION_IDLE_SECS, default_value_t = 300)]
     pub idle_secs: u64,
 }
 

@@ -1,5 +1,6 @@
 //! Session tests: slow clients, robot control, refusals, malformed messages,
-//! version conflicts, and fan-out between replicas (in-process and NATS).
+//! version conflicts, and fan-out between replicas (in-process and NATS),
+//! against the real map store (tests/support).
 
 mod support;
 
@@ -81,6 +82,7 @@ async fn a_stalled_client_does_not_delay_others() {
         stats.resyncs()
     );
     assert!(stats.coalesced_poses() > 0, "the stalled client's slot coalesced poses");
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -155,6 +157,7 @@ async fn robot_target_round_trip() {
     bad.dof = 42;
     mr.send(In::RobotTarget(bad)).await;
     assert_eq!(mr.error().await.code, Code::InvalidArgument as i32);
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -173,6 +176,7 @@ async fn principal_without_the_site_is_refused() {
         Err(status) => assert_eq!(status.code(), Code::Unauthenticated),
         Ok(_) => panic!("unsigned call accepted"),
     }
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -214,6 +218,7 @@ async fn malformed_messages_get_errors_and_the_stream_stays_usable() {
             _ => {}
         }
     }
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -233,7 +238,7 @@ async fn stale_versions_abort_and_retries_are_idempotent() {
         })
         .collect();
     let created = events.iter().filter(|r| matches!(r.message, Some(Out::Annotation(_)))).count();
-    assert_eq!((acks.len(), created, h.store.annotation_count()), (2, 1, 1), "{events:?}");
+    assert_eq!((acks.len(), created, h.annotations("i7").await.len()), (2, 1, 1), "{events:?}");
     let stored = acks[0].clone();
     assert_eq!(acks[1].name, stored.name);
 
@@ -265,6 +270,7 @@ async fn stale_versions_abort_and_retries_are_idempotent() {
         }
     };
     assert_eq!((e.code, e.current_version, e.operation_id.as_str()), (Code::Aborted as i32, 2, "upd-1-stale"));
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -274,6 +280,7 @@ async fn replicas_on_one_bus_share_events_and_seqs() {
     let (url_a, _) = h.session(h.config(), shared.clone()).await;
     let (url_b, _) = h.session(h.config(), shared).await;
     fan_out_across(&url_a, &url_b, "i8").await;
+    h.stop().await;
 }
 
 /// MR on replica A, VR on replica B: the VR user sees MR's join, pose and
@@ -312,7 +319,7 @@ async fn fan_out_across(url_a: &str, url_b: &str, insp: &str) {
 
 #[tokio::test]
 async fn replicas_over_nats_jetstream() {
-    let url = std::env::var("SIM_TEST_NATS_URL").unwrap_or_else(|_| "nats://127.0.0.1:4222".into());
+    let url = std::env::var(sim_kit::env::TEST_NATS_URL).unwrap_or_else(|_| "nats://127.0.0.1:4222".into());
     // A prefix of its own per run: other deployments (CI's, other test runs)
     // on the same server are invisible to it, and it to them.
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
@@ -336,8 +343,9 @@ async fn replicas_over_nats_jetstream() {
     let h = Harness::start().await;
     // A fresh inspection (and so JetStream stream) per run.
     let id = format!("n{}", std::process::id());
-    h.store.put_inspection(pb::Inspection { name: inspection(&id), map: MAP.into(), ..Default::default() });
+    h.create_inspection(&id).await;
     let (url_a, _) = h.session(h.config(), Arc::new(bus_a)).await;
     let (url_b, _) = h.session(h.config(), Arc::new(bus_b)).await;
     fan_out_across(&url_a, &url_b, &id).await;
+    h.stop().await;
 }

@@ -1,5 +1,5 @@
 //! End-to-end tests of the session service: real gRPC servers on port 0 and
-//! the in-memory test map store (tests/support/memory_map_store.rs).
+//! the real map store on a fresh PostgreSQL database (tests/support).
 
 mod support;
 
@@ -85,16 +85,13 @@ async fn late_join_snapshot_is_in_the_joiners_frame() {
     let (_obs, snap, _) = Client::join(&url, hello("i1", Observer, "obs-1", "somewhere", "")).await;
     assert!(!snap.aligned && snap.annotations.is_empty() && snap.poses.is_empty() && snap.panoramas.is_empty());
     assert_eq!(snap.participants.len(), 3);
-    // The session forwarded the caller's principal to the store.
-    assert!(
-        h.store
-            .data
-            .lock()
-            .expect("lock")
-            .callers
-            .iter()
-            .any(|(rpc, who)| rpc == "ListAnnotations" && who == "tokens/t1")
-    );
+    // Stored before it was broadcast, in m_r, as the caller: the session
+    // forwarded the participant's principal, not an identity of its own.
+    let stored = h.annotations("i1").await;
+    assert_eq!(stored.len(), 1);
+    assert_eq!(stored[0].author, "tokens/t1");
+    assert!((point_of(&stored[0]) - a1() * p1).norm() < 1e-9);
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -117,8 +114,9 @@ async fn two_mr_devices_and_a_vr_user_see_one_point() {
     assert!((point_of(&created(&ev1)) - p1).norm() < 1e-9);
     assert!((physical - a1() * p1).norm() < 1e-9);
     // Stored in m_r.
-    let stored = h.store.data.lock().expect("lock").annotations.values().next().cloned().expect("stored");
-    assert!((point_of(&stored) - physical).norm() < 1e-9);
+    let stored = h.annotations("i2").await;
+    assert_eq!(stored.len(), 1);
+    assert!((point_of(&stored[0]) - physical).norm() < 1e-9);
 
     // A polygon from the VR user arrives in MR-2's frame.
     let ring: Vec<pb::Vector3> = [(0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (1.0, 1.0, 1.0)]
@@ -139,6 +137,7 @@ async fn two_mr_devices_and_a_vr_user_see_one_point() {
     assert_eq!(b.frame, "m_2");
     let first = b.exterior.expect("ring").points[0];
     assert!((a2() * vec3(&first) - vec3(&ring[0])).norm() < 1e-9);
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -168,6 +167,7 @@ async fn reconnect_resumes_without_loss_or_duplicates() {
     // The replayed events are in a's frame.
     let p = point_of(&created(&missed[0]));
     assert!((a1() * p - a2() * Point3::new(2.0, 0.0, 0.0)).norm() < 1e-9);
+    h.stop().await;
 }
 
 #[tokio::test]
@@ -191,4 +191,5 @@ async fn resume_beyond_the_replay_log_gets_a_snapshot() {
         Some(Out::Snapshot(s)) => assert_eq!(s.annotations.len(), 4),
         other => panic!("expected a snapshot, got {other:?}"),
     }
+    h.stop().await;
 }

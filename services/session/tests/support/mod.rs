@@ -1,26 +1,26 @@
-//! Test harness: an in-memory map store, session servers on port 0, and
-//! clients that sign their principal through a tonic interceptor like the gateway.
+//! Test harness: the real map store (`sim_map_store` on port 0 against a fresh
+//! PostgreSQL database), session servers on port 0, and clients that sign their
+//! principal like the gateway does (`sim_client::Sign`).
 #![allow(dead_code)]
-
-pub mod memory_map_store;
 
 use std::sync::Arc;
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use sim_kit::CancellationToken;
-use sim_kit::principal::{PRINCIPAL_HEADER, Principal, Role, SIGNATURE_HEADER, Verifier};
+use sim_client::Sign;
+use sim_kit::principal::{Principal, Role, Verifier};
+use sim_kit::{CancellationToken, ServeOptions};
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
 use sim_proto::v1::join_response::Message as Out;
-use sim_proto::v1::map_store_service_server::MapStoreServiceServer;
+use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
 use sim_proto::v1::session_service_client::SessionServiceClient;
+use sim_store::testing::TestDb;
 use tokio::sync::mpsc;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
-use tonic::service::Interceptor;
-use tonic::{Request, Status, Streaming};
-
-use memory_map_store::MemoryMapStore;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Channel;
+use tonic::{Status, Streaming};
 
 pub const SECRET: &[u8] = b"session-test-secret";
 pub const SITE: &str = "s1";
@@ -50,65 +50,138 @@ pub fn principal(sites: &[&str]) -> Principal {
     }
 }
 
-/// Signs the principal into every call, as the gateway does.
-#[derive(Clone)]
-pub struct Sign(pub Option<Principal>);
-
-impl Interceptor for Sign {
-    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
-        if let Some(p) = &self.0 {
-            let mut h = http::HeaderMap::new();
-            p.sign_into(SECRET, &mut h);
-            for key in [PRINCIPAL_HEADER, SIGNATURE_HEADER] {
-                let v = h.get(key).and_then(|v| v.to_str().ok()).unwrap_or_default();
-                req.metadata_mut().insert(key, v.parse().map_err(|_| Status::internal("header"))?);
-            }
-        }
-        Ok(req)
-    }
-}
+/// A map store client acting as an admin (seeding and reading back).
+pub type Store = MapStoreServiceClient<InterceptedService<Channel, Sign>>;
 
 pub struct Harness {
-    pub store: MemoryMapStore,
     pub store_url: String,
-    pub shutdown: CancellationToken,
+    admin: Store,
+    shutdown: CancellationToken,
+    db: Option<TestDb>,
 }
 
 impl Harness {
-    /// Starts the in-memory map store seeded with site s1, map m1 (frame m_r),
-    /// inspections i1..i3, alignments a1, a2, robot, and one panorama.
+    /// Starts the real map store on a fresh database seeded with site s1,
+    /// structure bridge, map m1 (frame m_r), inspections i1..i8 of that map,
+    /// alignments a1 (m_1), a2 (m_2), robot (odom) into m_r, and one panorama.
     pub async fn start() -> Harness {
-        let store = MemoryMapStore::new(Verifier::new(SECRET.to_vec()));
+        let db = TestDb::create().await.expect("test database (is PostgreSQL+PostGIS running? SIM_TEST_ADMIN_URL)");
+        let server =
+            sim_map_store::build_with_store(db.store.clone(), Verifier::new(SECRET.to_vec()), ServeOptions::default());
+        let (listener, addr) = sim_kit::server::bind("127.0.0.1:0").await.expect("bind");
+        let shutdown = CancellationToken::new();
+        tokio::spawn(server.serve(listener, shutdown.clone()));
+        let store_url = format!("http://{addr}");
+        let channel = Channel::from_shared(store_url.clone()).expect("url").connect().await.expect("connect");
+        let admin_principal =
+            Principal { subject: "tokens/admin".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 };
+        let admin = MapStoreServiceClient::with_interceptor(channel, Sign::new(admin_principal, SECRET));
+        let h = Harness { store_url, admin, shutdown, db: Some(db) };
+        h.seed().await;
+        h
+    }
+
+    async fn seed(&self) {
+        let mut s = self.store();
+        let parent = format!("sites/{SITE}");
+        let site = pb::Site { display_name: SITE.into(), ..Default::default() };
+        s.create_site(pb::CreateSiteRequest { site: Some(site), site_id: SITE.into(), request_id: String::new() })
+            .await
+            .expect("site");
+        let structure =
+            pb::Structure { display_name: "bridge".into(), structure_type: "bridge".into(), ..Default::default() };
+        s.create_structure(pb::CreateStructureRequest {
+            parent: parent.clone(),
+            structure: Some(structure),
+            structure_id: "bridge".into(),
+            request_id: String::new(),
+        })
+        .await
+        .expect("structure");
+        let map = pb::Map {
+            display_name: "m1".into(),
+            kind: pb::MapKind::PointCloud as i32,
+            frame: "m_r".into(),
+            ..Default::default()
+        };
+        s.create_map(pb::CreateMapRequest {
+            parent: parent.clone(),
+            map: Some(map),
+            map_id: "m1".into(),
+            request_id: String::new(),
+        })
+        .await
+        .expect("map");
         for id in ["i1", "i2", "i3", "i4", "i5", "i6", "i7", "i8"] {
-            store.put_inspection(pb::Inspection { name: inspection(id), map: MAP.into(), ..Default::default() });
+            self.create_inspection(id).await;
         }
-        store.put_map(pb::Map { name: MAP.into(), frame: "m_r".into(), ..Default::default() });
         for (id, from, iso) in [("a1", "m_1", a1()), ("a2", "m_2", a2()), ("robot", "odom", a_robot())] {
-            store.put_alignment(pb::Alignment {
-                name: format!("sites/{SITE}/alignments/{id}"),
-                map: MAP.into(),
-                transform: Some(sim_kit::convert::rigid_to_pb(from, "m_r", &iso)),
-                ..Default::default()
-            });
+            self.create_alignment(id, from, &iso).await;
         }
         let pano = Isometry3::new(Vector3::new(5.0, 5.0, 1.5), Vector3::z() * 0.3);
-        store.put_panorama(pb::Panorama {
-            name: format!("{MAP}/panoramas/p1"),
-            pose: Some(sim_kit::convert::rigid_to_pb("pano", "m_r", &pano)),
+        let p = pb::Panorama {
+            pose: Some(rigid("pano", "m_r", &pano)),
+            camera: Some(pb::EquirectangularIntrinsics { width: 2048, height: 1024 }),
             ..Default::default()
-        });
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
-        let addr = listener.local_addr().expect("addr");
-        let shutdown = CancellationToken::new();
-        let svc = MapStoreServiceServer::new(store.clone());
-        let stop = shutdown.clone();
-        tokio::spawn(async move {
-            let _ = tonic::transport::Server::builder()
-                .add_service(svc)
-                .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move { stop.cancelled().await })
-                .await;
-        });
-        Harness { store, store_url: format!("http://{addr}"), shutdown }
+        };
+        s.create_panorama(pb::CreatePanoramaRequest {
+            parent: MAP.into(),
+            panorama: Some(p),
+            panorama_id: "p1".into(),
+            request_id: String::new(),
+        })
+        .await
+        .expect("panorama");
+    }
+
+    /// An admin client of the map store.
+    pub fn store(&self) -> Store {
+        self.admin.clone()
+    }
+
+    /// Creates inspection `id` of map m1.
+    pub async fn create_inspection(&self, id: &str) {
+        let i = pb::Inspection {
+            structure: format!("sites/{SITE}/structures/bridge"),
+            map: MAP.into(),
+            display_name: id.into(),
+            ..Default::default()
+        };
+        self.store()
+            .create_inspection(pb::CreateInspectionRequest {
+                parent: format!("sites/{SITE}"),
+                inspection: Some(i),
+                inspection_id: id.into(),
+                request_id: String::new(),
+            })
+            .await
+            .expect("inspection");
+    }
+
+    /// Creates alignment `id`: T_{from}^{m_r} = `iso`, to map m1.
+    pub async fn create_alignment(&self, id: &str, from: &str, iso: &Isometry3<f64>) {
+        let a = pb::Alignment {
+            map: MAP.into(),
+            device_id: id.into(),
+            transform: Some(rigid(from, "m_r", iso)),
+            inlier_count: 100,
+            ..Default::default()
+        };
+        self.store()
+            .create_alignment(pb::CreateAlignmentRequest {
+                parent: format!("sites/{SITE}"),
+                alignment: Some(a),
+                alignment_id: id.into(),
+                request_id: String::new(),
+            })
+            .await
+            .expect("alignment");
+    }
+
+    /// The annotations stored for inspection `id` (in m_r).
+    pub async fn annotations(&self, id: &str) -> Vec<pb::Annotation> {
+        let req = pb::ListAnnotationsRequest { parent: inspection(id), page_size: 1000, ..Default::default() };
+        self.store().list_annotations(req).await.expect("list annotations").into_inner().annotations
     }
 
     pub fn config(&self) -> sim_session::Config {
@@ -122,14 +195,17 @@ impl Harness {
         bus: Arc<dyn sim_session::bus::Bus>,
     ) -> (String, Arc<sim_session::Stats>) {
         let built = sim_session::build_with_bus(&config, Verifier::new(SECRET.to_vec()), bus).expect("build");
-        self.serve(built).await
+        let (listener, addr) = sim_kit::server::bind("127.0.0.1:0").await.expect("bind");
+        tokio::spawn(built.server.serve(listener, self.shutdown.clone()));
+        (format!("http://{addr}"), built.stats)
     }
 
-    pub async fn serve(&self, built: sim_session::Built) -> (String, Arc<sim_session::Stats>) {
-        let (listener, addr) = sim_kit::server::bind("127.0.0.1:0").await.expect("bind");
-        let shutdown = self.shutdown.clone();
-        tokio::spawn(built.server.serve(listener, shutdown));
-        (format!("http://{addr}"), built.stats)
+    /// Stops the servers and drops the database.
+    pub async fn stop(mut self) {
+        self.shutdown.cancel();
+        if let Some(db) = self.db.take() {
+            db.drop_db().await.expect("drop the test database");
+        }
     }
 }
 
@@ -163,7 +239,7 @@ pub async fn connect(url: &str, p: Option<Principal>) -> Result<Client, Status> 
         .connect()
         .await
         .map_err(|e| Status::unavailable(e.to_string()))?;
-    let mut client = SessionServiceClient::with_interceptor(channel, Sign(p));
+    let mut client = SessionServiceClient::with_interceptor(channel, Sign::maybe(p, SECRET));
     let (tx, rx) = mpsc::channel(4096);
     let resp = client.join(ReceiverStream::new(rx)).await?;
     Ok(Client { tx, rx: resp.into_inner() })
