@@ -22,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // service encode a pose once for every receiver in the same frame.
         .extern_path(".sim.v1.PoseBatch", "crate::pose_batch::PoseBatch")
         .file_descriptor_set_path(out.join("sim_v1_descriptor.bin"))
-        .compile_protos(&protos, &[root.clone()])?;
+        .compile_protos(&protos, std::slice::from_ref(&root))?;
     // The same files once more, generated as prost would without the
     // hand-written PoseBatch: only the wire-compatibility test of
     // `src/pose_batch.rs` includes it.

@@ -138,7 +138,7 @@ pub fn pinhole(field: &str, k: Option<&pb::PinholeIntrinsics>) -> Result<pb::Pin
     if k.cx < 0.0 || k.cy < 0.0 || k.cx > f64::from(k.width) || k.cy > f64::from(k.height) {
         return bad("principal point lies outside the image");
     }
-    Ok(k.clone())
+    Ok(*k)
 }
 
 /// Validates a polygon ring: at least 3 finite points.
@@ -151,30 +151,6 @@ pub fn ring3(field: &str, r: Option<&pb::Ring3>) -> Result<Vec<Point3<f64>>, Con
         });
     }
     r.points.iter().enumerate().map(|(i, p)| point3(&format!("{field}.points[{i}]"), Some(p))).collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn t(w: f64) -> pb::RigidTransform {
-        pb::RigidTransform {
-            from_frame: "c".into(),
-            to_frame: "m".into(),
-            rotation: Some(pb::Quaternion { w, x: 0.0, y: 0.0, z: 0.0 }),
-            translation: Some(pb::Vector3 { x: 1.0, y: 2.0, z: 3.0 }),
-        }
-    }
-
-    #[test]
-    fn rejects_non_unit_and_nan() {
-        assert!(rigid("pose", Some(&t(1.0))).is_ok());
-        assert!(matches!(rigid("pose", Some(&t(1.1))), Err(ConvertError::NotUnit { .. })));
-        assert!(matches!(rigid("pose", Some(&t(f64::NAN))), Err(ConvertError::NotFinite { .. })));
-        let iso = rigid("pose", Some(&t(1.0))).expect("valid").iso;
-        let back = rigid("pose", Some(&rigid_to_pb("c", "m", &iso))).expect("valid").iso;
-        assert!((back.translation.vector - iso.translation.vector).norm() < 1e-12);
-    }
 }
 
 /// Validates an encoded image: known encoding, non-empty, at most `max_bytes`.
@@ -216,4 +192,28 @@ pub fn enum_value<E: TryFrom<i32>>(field: &str, v: i32, allow_unspecified: bool)
     }
     E::try_from(v)
         .map_err(|_| ConvertError::Invalid { field: field.into(), message: format!("unknown enum value {v}") })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(w: f64) -> pb::RigidTransform {
+        pb::RigidTransform {
+            from_frame: "c".into(),
+            to_frame: "m".into(),
+            rotation: Some(pb::Quaternion { w, x: 0.0, y: 0.0, z: 0.0 }),
+            translation: Some(pb::Vector3 { x: 1.0, y: 2.0, z: 3.0 }),
+        }
+    }
+
+    #[test]
+    fn rejects_non_unit_and_nan() {
+        assert!(rigid("pose", Some(&t(1.0))).is_ok());
+        assert!(matches!(rigid("pose", Some(&t(1.1))), Err(ConvertError::NotUnit { .. })));
+        assert!(matches!(rigid("pose", Some(&t(f64::NAN))), Err(ConvertError::NotFinite { .. })));
+        let iso = rigid("pose", Some(&t(1.0))).expect("valid").iso;
+        let back = rigid("pose", Some(&rigid_to_pb("c", "m", &iso))).expect("valid").iso;
+        assert!((back.translation.vector - iso.translation.vector).norm() < 1e-12);
+    }
 }

@@ -60,10 +60,10 @@ pub fn into_status<E: ServiceError + ?Sized>(e: &E) -> Status {
         _ => {}
     }
     let mut status = Status::new(code, message);
-    if let Some(v) = e.details().current_version {
-        if let Ok(v) = v.to_string().parse() {
-            status.metadata_mut().insert(CURRENT_VERSION_HEADER, v);
-        }
+    if let Some(v) = e.details().current_version
+        && let Ok(v) = v.to_string().parse()
+    {
+        status.metadata_mut().insert(CURRENT_VERSION_HEADER, v);
     }
     status
 }

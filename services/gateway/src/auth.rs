@@ -70,12 +70,11 @@ impl Authenticator {
                 issued_at: 0,
             });
         }
-        if let Ok(cache) = self.cache.lock() {
-            if let Some((p, at)) = cache.get(&hash) {
-                if at.elapsed() < CACHE_TTL {
-                    return Ok(p.clone());
-                }
-            }
+        if let Ok(cache) = self.cache.lock()
+            && let Some((p, at)) = cache.get(&hash)
+            && at.elapsed() < CACHE_TTL
+        {
+            return Ok(p.clone());
         }
         let token = self.store.find_token_by_hash(&hash).await.map_err(Error::TokenStore)?;
         let Some(token) = token else {
