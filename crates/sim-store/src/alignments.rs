@@ -98,7 +98,9 @@ impl Store {
         for o in &obs {
             let alignment: String = o.try_get("alignment_id")?;
             let ob = ObservationRow {
-                anchor: site.map(o.try_get::<String, _>("anchor_map_id")?)?.anchor(o.try_get::<String, _>("anchor_id")?)?,
+                anchor: site
+                    .map(o.try_get::<String, _>("anchor_map_id")?)?
+                    .anchor(o.try_get::<String, _>("anchor_id")?)?,
                 query_in_anchor: pose::read(o, "")?,
                 inlier_count: o.try_get("inlier_count")?,
             };
@@ -114,8 +116,8 @@ impl Store {
         self.with_observations(vec![a]).await?.pop().ok_or_else(|| Error::Corrupt("alignment vanished".into()))
     }
 
-    /// Creates alignment `name` with its observations, in one transaction;
-    /// idempotent on `request_id`.
+    /// Creates alignment `name` with its observations, in one transaction; its
+    /// transform maps into the frame of its map. Idempotent on `request_id`.
     pub async fn create_alignment(
         &self,
         name: &AlignmentName,
@@ -126,6 +128,7 @@ impl Store {
         for o in &new.observations {
             same_site(name, "anchor", &o.anchor)?;
         }
+        self.check_into_map("alignment.transform", &new.transform, &new.map).await?;
         let mut tx = self.pool.begin().await?;
         let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO alignments (site_id, id, map_id, device_id, t_from_frame, t_to_frame, t_qw, t_qx, t_qy, \
@@ -160,7 +163,10 @@ impl Store {
                  from_frame, to_frame, qw, qx, qy, qz, tx, ty, tz, inlier_count) \
                  VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15)",
             );
-            let q = bind_key(q, name).bind(i32::try_from(i).unwrap_or(i32::MAX)).bind(o.anchor.map()).bind(o.anchor.anchor());
+            let q = bind_key(q, name)
+                .bind(i32::try_from(i).unwrap_or(i32::MAX))
+                .bind(o.anchor.map())
+                .bind(o.anchor.anchor());
             pose::bind(q, Some(&o.query_in_anchor))
                 .bind(o.inlier_count)
                 .execute(&mut *tx)
@@ -173,7 +179,8 @@ impl Store {
 
     /// The alignment `name` with its observations.
     pub async fn get_alignment(&self, name: &AlignmentName) -> Result<AlignmentRow> {
-        let q = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM alignments WHERE site_id = $1 AND id = $2")));
+        let q =
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM alignments WHERE site_id = $1 AND id = $2")));
         let row =
             bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("alignment", name))?;
         self.one_alignment(&row).await

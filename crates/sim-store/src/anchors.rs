@@ -114,8 +114,15 @@ fn decode(row: &PgRow) -> Result<AnchorRow> {
 }
 
 impl Store {
-    /// Creates anchor `name`; idempotent on `request_id`.
-    pub async fn create_anchor(&self, name: &AnchorName, new: &NewAnchor, request_id: Option<&str>) -> Result<AnchorRow> {
+    /// Creates anchor `name`, whose pose maps into its map's frame; idempotent
+    /// on `request_id`.
+    pub async fn create_anchor(
+        &self,
+        name: &AnchorName,
+        new: &NewAnchor,
+        request_id: Option<&str>,
+    ) -> Result<AnchorRow> {
+        self.check_into_map("anchor.reference_pose", &new.pose, &name.map_name()).await?;
         let c = &new.camera;
         let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO anchors (site_id, map_id, id, pose_from_frame, pose_to_frame, pose_qw, pose_qx, pose_qy, \
@@ -163,7 +170,8 @@ impl Store {
             "SELECT {} FROM anchors WHERE site_id = $1 AND map_id = $2 AND id = $3",
             cols(full)
         )));
-        let row = bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("anchor", name))?;
+        let row =
+            bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("anchor", name))?;
         decode(&row)
     }
 
@@ -201,7 +209,15 @@ impl Store {
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
     /// Returns the full anchor.
-    pub async fn update_anchor(&self, name: &AnchorName, patch: &AnchorPatch, expected_version: i64) -> Result<AnchorRow> {
+    pub async fn update_anchor(
+        &self,
+        name: &AnchorName,
+        patch: &AnchorPatch,
+        expected_version: i64,
+    ) -> Result<AnchorRow> {
+        if let Some(pose) = &patch.pose {
+            self.check_into_map("anchor.reference_pose", pose, &name.map_name()).await?;
+        }
         let c = patch.camera.clone().unwrap_or_default();
         let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE anchors SET \

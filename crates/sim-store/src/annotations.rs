@@ -183,7 +183,24 @@ fn fk_error(inspection: InspectionName, element: Option<ElementName>) -> impl Fn
 }
 
 impl Store {
-    /// Creates annotation `name`; idempotent on `request_id`.
+    /// `InvalidArgument` unless a framed geometry of annotation `name` is in
+    /// the frame of its inspection's map (if it has one); NotFound without the
+    /// inspection.
+    async fn check_geometry_frame(&self, name: &AnnotationName, g: Option<&AnnotationGeometry>) -> Result<()> {
+        let frame = self.inspection_frame(&name.inspection_name()).await?;
+        match (g, frame) {
+            (
+                Some(AnnotationGeometry::Boundary { frame: given, .. } | AnnotationGeometry::Box { frame: given, .. }),
+                Some(f),
+            ) if *given != f => {
+                Err(Error::invalid(format!("annotation geometry frame {given:?} differs from the map frame {f:?}")))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Creates annotation `name`, its geometry in the frame of its
+    /// inspection's map; idempotent on `request_id`.
     pub async fn create_annotation(
         &self,
         name: &AnnotationName,
@@ -193,6 +210,7 @@ impl Store {
         if let Some(e) = &new.element {
             same_site(name, "element", e)?;
         }
+        self.check_geometry_frame(name, new.geometry.as_ref()).await?;
         let (kind, frame, wkb, bmin, bmax) = geom_cols(new.geometry.as_ref());
         let sql = format!(
             "WITH a AS (INSERT INTO annotations (site_id, inspection_id, id, element_structure_id, element_id, \
@@ -360,6 +378,9 @@ impl Store {
     ) -> Result<AnnotationRow> {
         if let Some(Some(e)) = &patch.element {
             same_site(name, "element", e)?;
+        }
+        if let Some(g) = &patch.geometry {
+            self.check_geometry_frame(name, g.as_ref()).await?;
         }
         let (kind, frame, wkb, bmin, bmax) = geom_cols(patch.geometry.as_ref().and_then(Option::as_ref));
         let element = patch.element.clone().flatten();

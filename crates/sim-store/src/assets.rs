@@ -42,38 +42,45 @@ pub(crate) fn decode(row: &PgRow) -> Result<AssetRow> {
     })
 }
 
+/// What an uploaded asset must turn out to be.
+#[derive(Debug, Clone, Default)]
+pub struct NewAsset {
+    pub media_type: String,
+    /// Exactly this many bytes.
+    pub size_bytes: i64,
+    /// Lower-case hex SHA-256 the bytes must have, if known.
+    pub sha256: Option<String>,
+}
+
 /// An upload in progress: bytes go to the object store as they arrive,
 /// counted and hashed. Nothing is visible until [`AssetUpload::finish`];
 /// [`AssetUpload::abort`] (or dropping it) discards the bytes.
 pub struct AssetUpload {
     store: Store,
     name: AssetName,
+    new: NewAsset,
     key: String,
     writer: Box<dyn ObjectWriter>,
     hasher: Sha256,
-    size_bytes: i64,
+    received: i64,
 }
 
 impl std::fmt::Debug for AssetUpload {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("AssetUpload").field("name", &self.name).field("size_bytes", &self.size_bytes).finish()
+        f.debug_struct("AssetUpload").field("name", &self.name).field("received", &self.received).finish()
     }
 }
 
 impl AssetUpload {
-    /// Bytes received so far.
-    pub fn size_bytes(&self) -> i64 {
-        self.size_bytes
-    }
-
-    /// Lower-case hex SHA-256 of the bytes received so far.
-    pub fn sha256(&self) -> String {
-        hex::encode(self.hasher.clone().finalize())
-    }
-
-    /// Appends `chunk`.
+    /// Appends `chunk`; `InvalidArgument` past the declared size.
     pub async fn write(&mut self, chunk: &[u8]) -> Result<()> {
-        self.size_bytes = self.size_bytes.saturating_add(i64::try_from(chunk.len()).unwrap_or(i64::MAX));
+        self.received = self.received.saturating_add(i64::try_from(chunk.len()).unwrap_or(i64::MAX));
+        if self.received > self.new.size_bytes {
+            return Err(Error::invalid(format!(
+                "upload: more bytes than metadata.size_bytes ({})",
+                self.new.size_bytes
+            )));
+        }
         self.hasher.update(chunk);
         self.writer.write(chunk).await
     }
@@ -83,14 +90,28 @@ impl AssetUpload {
         self.writer.abort().await;
     }
 
-    /// Makes the bytes durable (fsynced), then records the asset row. A retry
-    /// with the `request_id` of an earlier upload returns that upload's row
-    /// and discards these bytes; so does any failure to record the row.
-    pub async fn finish(self, media_type: &str, request_id: Option<&str>) -> Result<AssetRow> {
-        let AssetUpload { store, name, key, writer, hasher, size_bytes } = self;
-        writer.commit().await?;
+    /// Checks the size and checksum, makes the bytes durable (fsynced), then
+    /// records the asset row. A retry with the `request_id` of an earlier
+    /// upload returns that upload's row and discards these bytes; so does any
+    /// failure.
+    pub async fn finish(self, request_id: Option<&str>) -> Result<AssetRow> {
+        let AssetUpload { store, name, new, key, writer, hasher, received } = self;
         let sha256 = hex::encode(hasher.finalize());
-        let recorded = store.create_asset(&name, media_type, size_bytes, &sha256, &key, request_id).await;
+        let mismatch = if received != new.size_bytes {
+            Some(format!("upload: received {received} bytes, metadata.size_bytes says {}", new.size_bytes))
+        } else {
+            new.sha256
+                .as_ref()
+                .filter(|want| **want != sha256)
+                .map(|_| format!("metadata.sha256: checksum mismatch (received bytes hash to {sha256})"))
+        };
+        if let Some(m) = mismatch {
+            writer.abort().await;
+            return Err(Error::invalid(m));
+        }
+        writer.commit().await?;
+        let asset = NewAsset { sha256: Some(sha256), size_bytes: received, ..new };
+        let recorded = store.create_asset(&name, &asset, &key, request_id).await;
         if !matches!(&recorded, Ok(row) if row.object_key == key) {
             db::delete_objects(store.objects.as_ref(), vec![key]).await;
         }
@@ -99,29 +120,30 @@ impl AssetUpload {
 }
 
 impl Store {
-    /// Starts uploading asset `name`; NotFound unless its map exists.
-    pub async fn upload_asset(&self, name: &AssetName) -> Result<AssetUpload> {
+    /// Starts uploading asset `name`, which must turn out as `new` says;
+    /// NotFound unless its map exists.
+    pub async fn upload_asset(&self, name: &AssetName, new: NewAsset) -> Result<AssetUpload> {
         self.map_frame(&name.map_name()).await?;
         let key = format!("{name}/{}", uuid::Uuid::new_v4().simple());
         let writer = self.objects.writer(&key).await?;
         Ok(AssetUpload {
             store: self.clone(),
             name: name.clone(),
+            new,
             key,
             writer,
             hasher: Sha256::new(),
-            size_bytes: 0,
+            received: 0,
         })
     }
 
-    /// Records asset `name` whose bytes are committed under `object_key`; an
-    /// earlier row with the same `request_id` wins.
+    /// Records asset `name` (`new` with its checksum) whose bytes are
+    /// committed under `object_key`; an earlier row with the same
+    /// `request_id` wins.
     async fn create_asset(
         &self,
         name: &AssetName,
-        media_type: &str,
-        size_bytes: i64,
-        sha256: &str,
+        new: &NewAsset,
         object_key: &str,
         request_id: Option<&str>,
     ) -> Result<AssetRow> {
@@ -131,9 +153,9 @@ impl Store {
              RETURNING {A_COLS}"
         )));
         let row = bind_key(row, name)
-            .bind(media_type)
-            .bind(size_bytes)
-            .bind(sha256)
+            .bind(&new.media_type)
+            .bind(new.size_bytes)
+            .bind(new.sha256.as_deref().unwrap_or_default())
             .bind(object_key)
             .bind(request_id)
             .fetch_optional(&self.pool)

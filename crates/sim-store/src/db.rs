@@ -3,8 +3,8 @@
 use std::fmt::Display;
 
 use sim_kit::names::{
-    AlignmentName, AnchorName, AnnotationName, AssetName, ElementName, InSite, InspectionName, MapName,
-    PanoramaName, SiteName, StructureName,
+    AlignmentName, AnchorName, AnnotationName, AssetName, ElementName, InSite, InspectionName, MapName, PanoramaName,
+    SiteName, StructureName,
 };
 use sqlx::{Postgres, QueryBuilder};
 

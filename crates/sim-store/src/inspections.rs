@@ -123,7 +123,12 @@ impl Store {
             .fetch_optional(&self.pool)
             .await
             .map_err(|e| {
-                insert_error(e, "inspection", name, fk_error(name.site_name(), Some(new.structure.clone()), new.map.clone()))
+                insert_error(
+                    e,
+                    "inspection",
+                    name,
+                    fk_error(name.site_name(), Some(new.structure.clone()), new.map.clone()),
+                )
             })?;
         let row = match row {
             Some(r) => r,
@@ -141,7 +146,8 @@ impl Store {
 
     /// The inspection `name`.
     pub async fn get_inspection(&self, name: &InspectionName) -> Result<InspectionRow> {
-        let q = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM inspections WHERE site_id = $1 AND id = $2")));
+        let q =
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {COLS} FROM inspections WHERE site_id = $1 AND id = $2")));
         let row =
             bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("inspection", name))?;
         decode(&row)
@@ -149,7 +155,7 @@ impl Store {
 
     /// The frame annotations of inspection `name` must use: its map's, if it
     /// has a map.
-    pub async fn inspection_frame(&self, name: &InspectionName) -> Result<Option<String>> {
+    pub(crate) async fn inspection_frame(&self, name: &InspectionName) -> Result<Option<String>> {
         match self.get_inspection(name).await?.map {
             Some(m) => Ok(Some(self.map_frame(&m).await?)),
             None => Ok(None),
@@ -223,7 +229,9 @@ impl Store {
             .bind(expected_version)
             .fetch_optional(&self.pool)
             .await
-            .map_err(|e| insert_error(e, "inspection", name, fk_error(name.site_name(), patch.structure.clone(), map)))?;
+            .map_err(|e| {
+                insert_error(e, "inspection", name, fk_error(name.site_name(), patch.structure.clone(), map))
+            })?;
         match row {
             Some(r) => decode(&r),
             None => Err(version_error(&self.pool, VERSION, name).await),

@@ -20,8 +20,8 @@
 
 pub mod alignments;
 pub mod anchors;
-pub mod assets;
 pub mod annotations;
+pub mod assets;
 mod db;
 pub mod error;
 pub mod inspections;

@@ -1,6 +1,7 @@
 //! Maps `sites/{site}/maps/{map}` (with their assets, see [`crate::assets`]).
 
 use chrono::{DateTime, Utc};
+use sim_geometry::NamedTransform;
 use sim_kit::names::{InSite, MapName, SiteName};
 use sqlx::Row;
 use sqlx::postgres::PgRow;
@@ -29,13 +30,22 @@ pub struct MapRow {
     pub update_time: DateTime<Utc>,
 }
 
+/// New bounds of a map: `[min, max]` in `frame`, which must be the map's
+/// frame (empty: unnamed, the map's frame).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bounds {
+    pub frame: String,
+    pub min: P3,
+    pub max: P3,
+}
+
 /// Fields of a new map.
 #[derive(Debug, Clone, Default)]
 pub struct NewMap {
     pub display_name: String,
     pub kind: i32,
     pub frame: String,
-    pub bounds: Option<(P3, P3)>,
+    pub bounds: Option<Bounds>,
 }
 
 /// Changes to a map; `None` leaves a field unchanged.
@@ -44,11 +54,21 @@ pub struct MapPatch {
     pub display_name: Option<String>,
     pub kind: Option<i32>,
     pub frame: Option<String>,
-    pub bounds: Option<Option<(P3, P3)>>,
+    pub bounds: Option<Option<Bounds>>,
 }
 
 const COLS: &str = "site_id, id, display_name, kind, frame, bounds_min, bounds_max, version, create_time, update_time";
 const VERSION: &str = "SELECT version FROM maps WHERE site_id = $1 AND id = $2";
+
+/// `InvalidArgument` unless `bounds` are in the map frame `frame`.
+fn check_bounds(bounds: Option<&Bounds>, frame: &str) -> Result<()> {
+    match bounds {
+        Some(b) if !b.frame.is_empty() && b.frame != frame => {
+            Err(Error::invalid(format!("map.bounds.frame: {:?} differs from map.frame {frame:?}", b.frame)))
+        }
+        _ => Ok(()),
+    }
+}
 
 fn decode(row: &PgRow) -> Result<MapRow> {
     let min: Option<Vec<f64>> = row.try_get("bounds_min")?;
@@ -98,6 +118,7 @@ impl Store {
 
     /// Creates map `name`; idempotent on `request_id`.
     pub async fn create_map(&self, name: &MapName, new: &NewMap, request_id: Option<&str>) -> Result<MapRow> {
+        check_bounds(new.bounds.as_ref(), &new.frame)?;
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO maps (site_id, id, display_name, kind, frame, bounds_min, bounds_max, request_id) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8) ON CONFLICT (site_id, request_id) DO NOTHING RETURNING {COLS}"
@@ -106,8 +127,8 @@ impl Store {
             .bind(&new.display_name)
             .bind(new.kind)
             .bind(&new.frame)
-            .bind(new.bounds.map(|b| b.0.to_vec()))
-            .bind(new.bounds.map(|b| b.1.to_vec()))
+            .bind(new.bounds.as_ref().map(|b| b.min.to_vec()))
+            .bind(new.bounds.as_ref().map(|b| b.max.to_vec()))
             .bind(request_id)
             .fetch_optional(&self.pool)
             .await
@@ -140,6 +161,19 @@ impl Store {
         Ok(row.try_get("frame")?)
     }
 
+    /// `InvalidArgument` unless `pose` (the value of `field`) maps into the
+    /// frame of `map`; NotFound without the map.
+    pub(crate) async fn check_into_map(&self, field: &str, pose: &NamedTransform, map: &MapName) -> Result<()> {
+        let frame = self.map_frame(map).await?;
+        if pose.to_frame != frame {
+            return Err(Error::invalid(format!(
+                "{field}.to_frame: {:?} differs from the map frame {frame:?}",
+                pose.to_frame
+            )));
+        }
+        Ok(())
+    }
+
     /// Lists the maps of `site` with their assets.
     pub async fn list_maps(&self, site: &SiteName, page: &PageRequest) -> Result<Page<MapRow>> {
         let cursor = page.cursor(1)?;
@@ -158,7 +192,14 @@ impl Store {
 
     /// Applies `patch` if the version matches `expected_version` (0 = any).
     pub async fn update_map(&self, name: &MapName, patch: &MapPatch, expected_version: i64) -> Result<MapRow> {
-        let bounds = patch.bounds.flatten();
+        let bounds = patch.bounds.clone().flatten();
+        if let Some(b) = bounds.as_ref().filter(|b| !b.frame.is_empty()) {
+            let frame = match &patch.frame {
+                Some(f) => f.clone(),
+                None => self.map_frame(name).await?,
+            };
+            check_bounds(Some(b), &frame)?;
+        }
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE maps SET display_name = COALESCE($3, display_name), kind = COALESCE($4, kind), \
              frame = COALESCE($5, frame), bounds_min = CASE WHEN $6 THEN $7 ELSE bounds_min END, \
@@ -170,8 +211,8 @@ impl Store {
             .bind(patch.kind)
             .bind(patch.frame.as_deref())
             .bind(patch.bounds.is_some())
-            .bind(bounds.map(|b| b.0.to_vec()))
-            .bind(bounds.map(|b| b.1.to_vec()))
+            .bind(bounds.as_ref().map(|b| b.min.to_vec()))
+            .bind(bounds.as_ref().map(|b| b.max.to_vec()))
             .bind(expected_version)
             .fetch_optional(&self.pool)
             .await?;

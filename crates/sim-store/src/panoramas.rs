@@ -66,13 +66,15 @@ fn decode(row: &PgRow) -> Result<PanoramaRow> {
 }
 
 impl Store {
-    /// Creates panorama `name`; idempotent on `request_id`.
+    /// Creates panorama `name`, whose pose maps into its map's frame;
+    /// idempotent on `request_id`.
     pub async fn create_panorama(
         &self,
         name: &PanoramaName,
         new: &NewPanorama,
         request_id: Option<&str>,
     ) -> Result<PanoramaRow> {
+        self.check_into_map("panorama.pose", &new.pose, &name.map_name()).await?;
         let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "INSERT INTO panoramas (site_id, map_id, id, pose_from_frame, pose_to_frame, pose_qw, pose_qx, pose_qy, \
              pose_qz, pose_tx, pose_ty, pose_tz, position, width, height, image_asset, inlier_count, capture_time, \

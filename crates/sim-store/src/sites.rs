@@ -84,7 +84,7 @@ impl Store {
         .bind(request_id)
         .fetch_optional(&self.pool)
         .await
-        .map_err(|e| insert_error(e, "site", &name.to_string(), |_| Error::invalid("site: invalid reference")))?;
+        .map_err(|e| insert_error(e, "site", name, |_| Error::invalid("site: invalid reference")))?;
         if let Some(row) = row {
             return decode(&row);
         }
@@ -116,7 +116,10 @@ impl Store {
         push_page(&mut qb, cursor.as_ref(), page);
         let rows = qb.build().fetch_all(&self.pool).await?;
         let rows = rows.iter().map(decode).collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(rows, page, |r| Cursor { create_time: r.create_time, keys: vec![r.name.site().to_string()] }))
+        Ok(Page::from_rows(rows, page, |r| Cursor {
+            create_time: r.create_time,
+            keys: vec![r.name.site().to_string()],
+        }))
     }
 
     /// Applies `patch` to site `name` if its version is `expected_version` (0 = any).

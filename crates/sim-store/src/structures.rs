@@ -124,7 +124,8 @@ impl Store {
 
     /// The structure `name`.
     pub async fn get_structure(&self, name: &StructureName) -> Result<StructureRow> {
-        let q = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {S_COLS} FROM structures WHERE site_id = $1 AND id = $2")));
+        let q =
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {S_COLS} FROM structures WHERE site_id = $1 AND id = $2")));
         let row =
             bind_key(q, name).fetch_optional(&self.pool).await?.ok_or_else(|| Error::not_found("structure", name))?;
         structure(&row)

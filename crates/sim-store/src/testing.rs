@@ -9,8 +9,6 @@ use sqlx::Connection;
 
 use crate::{LocalObjects, Result, Store};
 
-/// Environment variable naming the admin connection used to create test databases.
-pub const ADMIN_URL_VAR: &str = "SIM_TEST_ADMIN_URL";
 const DEFAULT_ADMIN_URL: &str = "postgres://postgres@127.0.0.1:5432/postgres";
 
 /// A migrated, empty database and object store.
@@ -39,7 +37,7 @@ fn with_database(url: &str, db: &str) -> String {
 impl TestDb {
     /// Creates and migrates a fresh database.
     pub async fn create() -> Result<TestDb> {
-        let admin_url = std::env::var(ADMIN_URL_VAR).unwrap_or_else(|_| DEFAULT_ADMIN_URL.to_string());
+        let admin_url = std::env::var(sim_kit::env::TEST_ADMIN_URL).unwrap_or_else(|_| DEFAULT_ADMIN_URL.to_string());
         let name = format!("sim_test_{}", uuid::Uuid::new_v4().simple());
         let mut conn = sqlx::PgConnection::connect(&admin_url).await?;
         sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}"))).execute(&mut conn).await?;

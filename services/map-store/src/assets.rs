@@ -10,9 +10,11 @@ use tokio::io::AsyncReadExt;
 use tonic::{Request, Status, Streaming};
 use tracing::instrument;
 
+use crate::Svc;
 use crate::error::{Error, invalid};
-use crate::validate::{authorized, maps::UploadAsset, maps::upload};
-use crate::{Svc, wire};
+use crate::validate::authorized;
+use crate::validate::maps::upload;
+use crate::wire::IntoPb;
 
 /// Size of each downloaded chunk.
 const DOWNLOAD_CHUNK_BYTES: usize = 1024 * 1024;
@@ -20,40 +22,21 @@ const DOWNLOAD_CHUNK_BYTES: usize = 1024 * 1024;
 /// The stream type of `DownloadMapAsset`.
 pub type DownloadStream = Pin<Box<dyn Stream<Item = Result<pb::DownloadMapAssetResponse, Status>> + Send>>;
 
-/// Writes the chunks of `stream` into `up`: exactly `v.size_bytes` bytes,
-/// hashing to `v.sha256` if given.
-async fn receive(
-    stream: &mut Streaming<pb::UploadMapAssetRequest>,
-    up: &mut AssetUpload,
-    v: &UploadAsset,
-) -> Result<(), Error> {
+/// Writes the chunks of `stream` into `up`.
+async fn receive(stream: &mut Streaming<pb::UploadMapAssetRequest>, up: &mut AssetUpload) -> Result<(), Error> {
     while let Some(msg) = stream.message().await.map_err(Error::Receive)? {
         match msg.payload {
-            Some(Payload::Chunk(bytes)) => {
-                if up.size_bytes().saturating_add(i64::try_from(bytes.len()).unwrap_or(i64::MAX)) > v.size_bytes {
-                    return invalid(format!("upload: more bytes than metadata.size_bytes ({})", v.size_bytes));
-                }
-                up.write(&bytes).await?;
-            }
+            Some(Payload::Chunk(bytes)) => up.write(&bytes).await?,
             Some(Payload::Metadata(_)) => return invalid("upload: metadata may only be sent in the first message"),
             None => {}
         }
     }
-    if up.size_bytes() != v.size_bytes {
-        return invalid(format!("upload: received {} bytes, metadata.size_bytes says {}", up.size_bytes(), v.size_bytes));
-    }
-    let digest = up.sha256();
-    match &v.sha256 {
-        Some(want) if *want != digest => {
-            invalid(format!("metadata.sha256: checksum mismatch (received bytes hash to {digest})"))
-        }
-        _ => Ok(()),
-    }
+    Ok(())
 }
 
 impl Svc {
-    /// Receives metadata then chunks; bytes are committed to the object store
-    /// (fsynced) and verified before the metadata row is inserted.
+    /// Receives metadata then chunks; the bytes are verified (size, checksum)
+    /// and committed to the object store (fsynced) before the row is inserted.
     #[instrument(name = "map_store.asset.upload", skip_all, fields(parent = tracing::field::Empty, size_bytes = tracing::field::Empty))]
     pub(crate) async fn upload_map_asset(
         &self,
@@ -71,12 +54,12 @@ impl Svc {
         span.record("parent", meta.parent.as_str());
         span.record("size_bytes", meta.size_bytes);
         let v = upload(&p, &meta)?;
-        let mut up = self.store.upload_asset(&v.name).await?;
-        if let Err(e) = receive(&mut stream, &mut up, &v).await {
+        let mut up = self.store.upload_asset(&v.name, v.new).await?;
+        if let Err(e) = receive(&mut stream, &mut up).await {
             up.abort().await;
             return Err(e);
         }
-        Ok(wire::asset(up.finish(&v.media_type, v.request_id.as_deref()).await?))
+        Ok(up.finish(v.request_id.as_deref()).await?.into_pb())
     }
 
     #[instrument(name = "map_store.asset.download", skip_all, fields(name = %r.get_ref().name))]
@@ -95,7 +78,7 @@ impl Svc {
                     break;
                 }
             }
-            let chunk = (!buf.is_empty()).then(|| (pb::DownloadMapAssetResponse { chunk: buf }, reader));
+            let chunk = (!buf.is_empty()).then_some((pb::DownloadMapAssetResponse { chunk: buf }, reader));
             Ok::<_, Error>(chunk)
         });
         Ok(Box::pin(stream.map_err(Status::from)))

@@ -9,7 +9,6 @@
 pub mod error;
 
 mod assets;
-mod handlers;
 mod service;
 mod validate;
 mod wire;

@@ -15,28 +15,25 @@ use super::{
 };
 use crate::error::{Error, invalid};
 
+/// The validated requests.
+pub(crate) type CreateInspection = Create<InspectionName, NewInspection>;
+pub(crate) type ListInspections = List<SiteName, InspectionFilter>;
+pub(crate) type UpdateInspection = Update<InspectionName, InspectionPatch>;
+pub(crate) type CreateAnnotation = Create<AnnotationName, NewAnnotation>;
+pub(crate) type ListAnnotations = List<InspectionsParent, AnnotationFilter>;
+pub(crate) type UpdateAnnotation = Update<AnnotationName, AnnotationPatch>;
+pub(crate) type CreateAlignment = Create<AlignmentName, NewAlignment>;
+pub(crate) type ListAlignments = List<SiteName, AlignmentFilter>;
+
 const INSPECTION_FIELDS: &[&str] =
     &["structure", "map", "display_name", "description", "state", "start_time", "end_time"];
-const ANNOTATION_FIELDS: &[&str] = &[
-    "element",
-    "defect_type",
-    "geometry",
-    "boundary",
-    "point",
-    "box",
-    "area_m2",
-    "length_m",
-    "max_width_mm",
-    "condition_state",
-    "notes",
-];
+#[rustfmt::skip]
+const ANNOTATION_FIELDS: &[&str] = &["element", "defect_type", "geometry", "boundary", "point", "box", "area_m2",
+    "length_m", "max_width_mm", "condition_state", "notes"];
 /// Most observations one alignment may carry.
 const MAX_OBSERVATIONS: usize = 1024;
 
-pub(crate) fn create_inspection(
-    p: &Principal,
-    r: &pb::CreateInspectionRequest,
-) -> Result<Create<InspectionName, NewInspection>, Error> {
+pub(crate) fn create_inspection(p: &Principal, r: &pb::CreateInspectionRequest) -> Result<CreateInspection, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let i = r.inspection.clone().unwrap_or_default();
     let new = NewInspection {
@@ -52,20 +49,14 @@ pub(crate) fn create_inspection(
     Ok(Create { name, new, request_id: request_id(&r.request_id)? })
 }
 
-pub(crate) fn list_inspections(
-    p: &Principal,
-    r: &pb::ListInspectionsRequest,
-) -> Result<List<SiteName, InspectionFilter>, Error> {
+pub(crate) fn list_inspections(p: &Principal, r: &pb::ListInspectionsRequest) -> Result<ListInspections, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let (start_from, start_until) = time_range("start_time_range", r.start_time_range.as_ref())?;
     let structure = opt_in_site("structure", &parent, &r.structure)?;
     Ok(List { filter: InspectionFilter { structure, start_from, start_until }, parent, page: page_of(r)? })
 }
 
-pub(crate) fn update_inspection(
-    p: &Principal,
-    r: &pb::UpdateInspectionRequest,
-) -> Result<Update<InspectionName, InspectionPatch>, Error> {
+pub(crate) fn update_inspection(p: &Principal, r: &pb::UpdateInspectionRequest) -> Result<UpdateInspection, Error> {
     let Some(i) = &r.inspection else { return invalid("inspection: required") };
     let name: InspectionName = authorized(p, "inspection.name", &i.name)?;
     let m = Mask::new(r.update_mask.as_ref(), INSPECTION_FIELDS)?;
@@ -118,10 +109,7 @@ fn condition_state(v: i32) -> Result<i32, Error> {
     Ok(v)
 }
 
-pub(crate) fn create_annotation(
-    p: &Principal,
-    r: &pb::CreateAnnotationRequest,
-) -> Result<Create<AnnotationName, NewAnnotation>, Error> {
+pub(crate) fn create_annotation(p: &Principal, r: &pb::CreateAnnotationRequest) -> Result<CreateAnnotation, Error> {
     let parent: InspectionName = authorized(p, "parent", &r.parent)?;
     let a = r.annotation.clone().unwrap_or_default();
     let new = NewAnnotation {
@@ -139,10 +127,7 @@ pub(crate) fn create_annotation(
     Ok(Create { name, new, request_id: request_id(&r.request_id)? })
 }
 
-pub(crate) fn list_annotations(
-    p: &Principal,
-    r: &pb::ListAnnotationsRequest,
-) -> Result<List<InspectionsParent, AnnotationFilter>, Error> {
+pub(crate) fn list_annotations(p: &Principal, r: &pb::ListAnnotationsRequest) -> Result<ListAnnotations, Error> {
     let parent: InspectionsParent = authorized(p, "parent", &r.parent)?;
     let (create_from, create_until) = time_range("create_time_range", r.create_time_range.as_ref())?;
     let within_radius = match &r.within_radius {
@@ -155,7 +140,8 @@ pub(crate) fn list_annotations(
             Some((c, f.radius_m))
         }
     };
-    let within_box = r.within_box.as_ref().map(|b| box3("within_box", b).map(|(_, min, max)| (min, max))).transpose()?;
+    let within_box =
+        r.within_box.as_ref().map(|b| box3("within_box", b).map(|(_, min, max)| (min, max))).transpose()?;
     let filter = AnnotationFilter {
         structure: opt_in_site("structure", &parent, &r.structure)?,
         element: opt_in_site("element", &parent, &r.element)?,
@@ -172,10 +158,7 @@ pub(crate) fn list_annotations(
     Ok(List { parent, filter, page: page_of(r)? })
 }
 
-pub(crate) fn update_annotation(
-    p: &Principal,
-    r: &pb::UpdateAnnotationRequest,
-) -> Result<Update<AnnotationName, AnnotationPatch>, Error> {
+pub(crate) fn update_annotation(p: &Principal, r: &pb::UpdateAnnotationRequest) -> Result<UpdateAnnotation, Error> {
     let Some(a) = &r.annotation else { return invalid("annotation: required") };
     let name: AnnotationName = authorized(p, "annotation.name", &a.name)?;
     let m = Mask::new(r.update_mask.as_ref(), ANNOTATION_FIELDS)?;
@@ -193,10 +176,7 @@ pub(crate) fn update_annotation(
     Ok(Update { name, patch, version: a.version })
 }
 
-pub(crate) fn create_alignment(
-    p: &Principal,
-    r: &pb::CreateAlignmentRequest,
-) -> Result<Create<AlignmentName, NewAlignment>, Error> {
+pub(crate) fn create_alignment(p: &Principal, r: &pb::CreateAlignmentRequest) -> Result<CreateAlignment, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let Some(a) = &r.alignment else { return invalid("alignment: required") };
     let name = parent.alignment(new_id("alignment_id", &r.alignment_id)?)?;
@@ -207,7 +187,8 @@ pub(crate) fn create_alignment(
     }
     let inlier_count = count("alignment.inlier_count", a.inlier_count)?;
     let transform = pose("alignment.transform", a.transform.as_ref())?;
-    let query_local_pose = a.query_local_pose.as_ref().map(|q| pose("alignment.query_local_pose", Some(q))).transpose()?;
+    let query_local_pose =
+        a.query_local_pose.as_ref().map(|q| pose("alignment.query_local_pose", Some(q))).transpose()?;
     let observations = a
         .observations
         .iter()
@@ -216,7 +197,10 @@ pub(crate) fn create_alignment(
             Ok(ObservationRow {
                 anchor: in_site::<AnchorName>("alignment.observations.anchor", &parent, &o.anchor)?,
                 inlier_count: count(&format!("alignment.observations[{i}].inlier_count"), o.inlier_count)?,
-                query_in_anchor: pose(&format!("alignment.observations[{i}].query_in_anchor"), o.query_in_anchor.as_ref())?,
+                query_in_anchor: pose(
+                    &format!("alignment.observations[{i}].query_in_anchor"),
+                    o.query_in_anchor.as_ref(),
+                )?,
             })
         })
         .collect::<Result<_, Error>>()?;
@@ -232,10 +216,7 @@ pub(crate) fn create_alignment(
     Ok(Create { name, new, request_id })
 }
 
-pub(crate) fn list_alignments(
-    p: &Principal,
-    r: &pb::ListAlignmentsRequest,
-) -> Result<List<SiteName, AlignmentFilter>, Error> {
+pub(crate) fn list_alignments(p: &Principal, r: &pb::ListAlignmentsRequest) -> Result<ListAlignments, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let filter = AlignmentFilter {
         anchor: opt_in_site("anchor", &parent, &r.anchor)?,

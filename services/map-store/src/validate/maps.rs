@@ -5,7 +5,8 @@ use sim_kit::convert;
 use sim_kit::names::{AnchorName, AssetName, MapName, PanoramaName, SiteName};
 use sim_proto::v1 as pb;
 use sim_store::anchors::{AnchorPatch, NewAnchor, Pinhole};
-use sim_store::maps::{MapPatch, NewMap};
+use sim_store::assets::NewAsset;
+use sim_store::maps::{Bounds, MapPatch, NewMap};
 use sim_store::panoramas::NewPanorama;
 use sim_store::wkb::P3;
 
@@ -15,18 +16,18 @@ use super::{
 };
 use crate::error::{Error, invalid};
 
+/// The validated requests.
+pub(crate) type CreateMap = Create<MapName, NewMap>;
+pub(crate) type UpdateMap = Update<MapName, MapPatch>;
+pub(crate) type UploadAsset = Create<AssetName, NewAsset>;
+pub(crate) type CreateAnchor = Create<AnchorName, NewAnchor>;
+pub(crate) type ListAnchors = List<MapName, AnchorQuery>;
+pub(crate) type UpdateAnchor = Update<AnchorName, AnchorPatch>;
+pub(crate) type CreatePanorama = Create<PanoramaName, NewPanorama>;
+
 const MAP_FIELDS: &[&str] = &["display_name", "kind", "frame", "bounds"];
 const ANCHOR_FIELDS: &[&str] =
     &["reference_pose", "camera", "feature_type", "keypoint_count", "features", "global_descriptor"];
-
-/// An UpdateMap. New bounds that name a frame must be in the map's frame:
-/// the new one (checked here) or, when the frame is not changed,
-/// the stored one (`bounds_frame`, for the handler to check).
-#[derive(Debug)]
-pub(crate) struct UpdateMap {
-    pub(crate) update: Update<MapName, MapPatch>,
-    pub(crate) bounds_frame: Option<String>,
-}
 
 /// A GetAnchor: features and descriptor only in the full view.
 #[derive(Debug)]
@@ -42,39 +43,21 @@ pub(crate) struct AnchorQuery {
     pub(crate) full: bool,
 }
 
-/// The metadata of an UploadMapAsset (its first message).
-#[derive(Debug)]
-pub(crate) struct UploadAsset {
-    pub(crate) name: AssetName,
-    pub(crate) media_type: String,
-    pub(crate) size_bytes: i64,
-    /// The SHA-256 the bytes must have, lower-case hex.
-    pub(crate) sha256: Option<String>,
-    pub(crate) request_id: Option<String>,
-}
-
-/// Map bounds: a valid box whose frame, if named, is `frame` (when known).
-fn bounds(b: Option<&pb::Box3>, frame: Option<&str>) -> Result<Option<(String, (P3, P3))>, Error> {
+/// Map bounds: a valid box (its frame is checked against the map's by the store).
+fn bounds(b: Option<&pb::Box3>) -> Result<Option<Bounds>, Error> {
     let Some(b) = b else { return Ok(None) };
-    let (f, min, max) = box3("map.bounds", b)?;
-    if let Some(frame) = frame
-        && !f.is_empty()
-        && f != frame
-    {
-        return invalid(format!("map.bounds.frame: {f:?} differs from map.frame {frame:?}"));
-    }
-    Ok(Some((f, (min, max))))
+    let (frame, min, max) = box3("map.bounds", b)?;
+    Ok(Some(Bounds { frame, min, max }))
 }
 
-pub(crate) fn create_map(p: &Principal, r: &pb::CreateMapRequest) -> Result<Create<MapName, NewMap>, Error> {
+pub(crate) fn create_map(p: &Principal, r: &pb::CreateMapRequest) -> Result<CreateMap, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let m = r.map.clone().unwrap_or_default();
-    let frame = required_text("map.frame", &m.frame, MAX_FRAME)?;
     let new = NewMap {
+        frame: required_text("map.frame", &m.frame, MAX_FRAME)?,
         display_name: text("map.display_name", &m.display_name, MAX_SHORT_TEXT)?,
         kind: enum_value::<pb::MapKind>("map.kind", m.kind)?,
-        bounds: bounds(m.bounds.as_ref(), Some(&frame))?.map(|b| b.1),
-        frame,
+        bounds: bounds(m.bounds.as_ref())?,
     };
     let name = parent.map(new_id("map_id", &r.map_id)?)?;
     Ok(Create { name, new, request_id: request_id(&r.request_id)? })
@@ -84,19 +67,13 @@ pub(crate) fn update_map(p: &Principal, r: &pb::UpdateMapRequest) -> Result<Upda
     let Some(m) = &r.map else { return invalid("map: required") };
     let name = authorized(p, "map.name", &m.name)?;
     let mk = Mask::new(r.update_mask.as_ref(), MAP_FIELDS)?;
-    let frame = mk.get("frame", || required_text("map.frame", &m.frame, MAX_FRAME))?;
-    let new_bounds = mk.get("bounds", || bounds(m.bounds.as_ref(), frame.as_deref()))?;
-    let bounds_frame = match (&frame, &new_bounds) {
-        (None, Some(Some((f, _)))) if !f.is_empty() => Some(f.clone()),
-        _ => None,
-    };
     let patch = MapPatch {
+        frame: mk.get("frame", || required_text("map.frame", &m.frame, MAX_FRAME))?,
         display_name: mk.get("display_name", || text("map.display_name", &m.display_name, MAX_SHORT_TEXT))?,
         kind: mk.get("kind", || enum_value::<pb::MapKind>("map.kind", m.kind))?,
-        bounds: new_bounds.map(|b| b.map(|b| b.1)),
-        frame,
+        bounds: mk.get("bounds", || bounds(m.bounds.as_ref()))?,
     };
-    Ok(UpdateMap { update: Update { name, patch, version: m.version }, bounds_frame })
+    Ok(Update { name, patch, version: m.version })
 }
 
 fn sha256_hex(field: &str, s: &str) -> Result<Option<String>, Error> {
@@ -116,8 +93,9 @@ pub(crate) fn upload(p: &Principal, meta: &pb::MapAssetMetadata) -> Result<Uploa
     if meta.size_bytes < 0 {
         return invalid("metadata.size_bytes: must not be negative");
     }
-    let sha256 = sha256_hex("metadata.sha256", &meta.sha256)?;
-    Ok(UploadAsset { name, media_type, size_bytes: meta.size_bytes, sha256, request_id: request_id(&meta.request_id)? })
+    let new =
+        NewAsset { media_type, size_bytes: meta.size_bytes, sha256: sha256_hex("metadata.sha256", &meta.sha256)? };
+    Ok(Create { name, new, request_id: request_id(&meta.request_id)? })
 }
 
 fn full_view(v: i32) -> Result<bool, Error> {
@@ -145,10 +123,7 @@ fn descriptor(v: &[f32]) -> Result<Vec<f32>, Error> {
     Ok(v.to_vec())
 }
 
-pub(crate) fn create_anchor(
-    p: &Principal,
-    r: &pb::CreateAnchorRecordRequest,
-) -> Result<Create<AnchorName, NewAnchor>, Error> {
+pub(crate) fn create_anchor(p: &Principal, r: &pb::CreateAnchorRecordRequest) -> Result<CreateAnchor, Error> {
     let parent: MapName = authorized(p, "parent", &r.parent)?;
     let Some(a) = &r.anchor else { return invalid("anchor: required") };
     let name = parent.anchor(new_id("anchor_id", &r.anchor_id)?)?;
@@ -168,7 +143,7 @@ pub(crate) fn get_anchor(p: &Principal, r: &pb::GetAnchorRequest) -> Result<GetA
     Ok(GetAnchor { name: authorized(p, "name", &r.name)?, full: full_view(r.view)? })
 }
 
-pub(crate) fn list_anchors(p: &Principal, r: &pb::ListAnchorsRequest) -> Result<List<MapName, AnchorQuery>, Error> {
+pub(crate) fn list_anchors(p: &Principal, r: &pb::ListAnchorsRequest) -> Result<ListAnchors, Error> {
     let parent = authorized(p, "parent", &r.parent)?;
     let full = full_view(r.view)?;
     let near = match &r.near {
@@ -185,18 +160,14 @@ pub(crate) fn list_anchors(p: &Principal, r: &pb::ListAnchorsRequest) -> Result<
     Ok(List { parent, filter: AnchorQuery { near, full }, page: page_of(r)? })
 }
 
-pub(crate) fn update_anchor(
-    p: &Principal,
-    r: &pb::UpdateAnchorRequest,
-) -> Result<Update<AnchorName, AnchorPatch>, Error> {
+pub(crate) fn update_anchor(p: &Principal, r: &pb::UpdateAnchorRequest) -> Result<UpdateAnchor, Error> {
     let Some(a) = &r.anchor else { return invalid("anchor: required") };
     let name = authorized(p, "anchor.name", &a.name)?;
     let m = Mask::new(r.update_mask.as_ref(), ANCHOR_FIELDS)?;
     let patch = AnchorPatch {
         pose: m.get("reference_pose", || pose("anchor.reference_pose", a.reference_pose.as_ref()))?,
         camera: m.get("camera", || pinhole("anchor.camera", a.camera.as_ref()))?,
-        feature_type: m
-            .get("feature_type", || enum_value::<pb::FeatureType>("anchor.feature_type", a.feature_type))?,
+        feature_type: m.get("feature_type", || enum_value::<pb::FeatureType>("anchor.feature_type", a.feature_type))?,
         keypoint_count: m.get("keypoint_count", || count("anchor.keypoint_count", a.keypoint_count))?,
         features: m.get("features", || Ok(a.features.clone()))?,
         global_descriptor: m.get("global_descriptor", || descriptor(&a.global_descriptor))?,
@@ -204,10 +175,7 @@ pub(crate) fn update_anchor(
     Ok(Update { name, patch, version: a.version })
 }
 
-pub(crate) fn create_panorama(
-    p: &Principal,
-    r: &pb::CreatePanoramaRequest,
-) -> Result<Create<PanoramaName, NewPanorama>, Error> {
+pub(crate) fn create_panorama(p: &Principal, r: &pb::CreatePanoramaRequest) -> Result<CreatePanorama, Error> {
     let parent: MapName = authorized(p, "parent", &r.parent)?;
     let Some(pano) = &r.panorama else { return invalid("panorama: required") };
     let name = parent.panorama(new_id("panorama_id", &r.panorama_id)?)?;

@@ -42,12 +42,6 @@ pub(crate) struct Create<N, T> {
     pub(crate) request_id: Option<String>,
 }
 
-impl<N, T> Create<N, T> {
-    pub(crate) fn request_id(&self) -> Option<&str> {
-        self.request_id.as_deref()
-    }
-}
-
 /// An update: the resource, its changes and the version expected (0 = any).
 #[derive(Debug)]
 pub(crate) struct Update<N, T> {
@@ -86,19 +80,9 @@ macro_rules! name {
     };
 }
 
-name!(
-    SiteName,
-    StructureName,
-    ElementName,
-    MapName,
-    AssetName,
-    AnchorName,
-    PanoramaName,
-    InspectionName,
-    InspectionsParent,
-    AnnotationName,
-    AlignmentName
-);
+#[rustfmt::skip]
+name! { SiteName, StructureName, ElementName, MapName, AssetName, AnchorName, PanoramaName, InspectionName,
+    InspectionsParent, AnnotationName, AlignmentName }
 
 /// `PERMISSION_DENIED` unless the caller may touch the site of `name`.
 pub(crate) fn site_access<N: InSite>(p: &Principal, name: N) -> Result<N, Error> {
@@ -214,17 +198,9 @@ macro_rules! paged {
     };
 }
 
-paged!(
-    ListSitesRequest,
-    ListStructuresRequest,
-    ListElementsRequest,
-    ListMapsRequest,
-    ListAnchorsRequest,
-    ListPanoramasRequest,
-    ListInspectionsRequest,
-    ListAnnotationsRequest,
-    ListAlignmentsRequest,
-);
+#[rustfmt::skip]
+paged! { ListSitesRequest, ListStructuresRequest, ListElementsRequest, ListMapsRequest, ListAnchorsRequest,
+    ListPanoramasRequest, ListInspectionsRequest, ListAnnotationsRequest, ListAlignmentsRequest }
 
 /// The page of a List request (default 50, at most 1000), its tokens bound to
 /// every other field of the request: a token sent with another parent or

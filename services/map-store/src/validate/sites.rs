@@ -9,6 +9,13 @@ use sim_store::structures::{NewElement, NewStructure, StructurePatch};
 use super::{Create, MAX_LONG_TEXT, MAX_SHORT_TEXT, Mask, Update, authorized, new_id, request_id, site_access, text};
 use crate::error::{Error, invalid};
 
+/// The validated requests.
+pub(crate) type CreateSite = Create<SiteName, NewSite>;
+pub(crate) type UpdateSite = Update<SiteName, SitePatch>;
+pub(crate) type CreateStructure = Create<StructureName, NewStructure>;
+pub(crate) type UpdateStructure = Update<StructureName, StructurePatch>;
+pub(crate) type CreateElement = Create<ElementName, NewElement>;
+
 const SITE_FIELDS: &[&str] = &["display_name", "description", "location"];
 const STRUCTURE_FIELDS: &[&str] = &["display_name", "structure_type", "description"];
 
@@ -23,7 +30,7 @@ fn latlng(l: Option<&pb::LatLng>) -> Result<Option<LatLng>, Error> {
     Ok(Some(LatLng { latitude: l.latitude, longitude: l.longitude }))
 }
 
-pub(crate) fn create_site(p: &Principal, r: &pb::CreateSiteRequest) -> Result<Create<SiteName, NewSite>, Error> {
+pub(crate) fn create_site(p: &Principal, r: &pb::CreateSiteRequest) -> Result<CreateSite, Error> {
     let name = site_access(p, SiteName::new(new_id("site_id", &r.site_id)?)?)?;
     let s = r.site.clone().unwrap_or_default();
     let new = NewSite {
@@ -34,7 +41,7 @@ pub(crate) fn create_site(p: &Principal, r: &pb::CreateSiteRequest) -> Result<Cr
     Ok(Create { name, new, request_id: request_id(&r.request_id)? })
 }
 
-pub(crate) fn update_site(p: &Principal, r: &pb::UpdateSiteRequest) -> Result<Update<SiteName, SitePatch>, Error> {
+pub(crate) fn update_site(p: &Principal, r: &pb::UpdateSiteRequest) -> Result<UpdateSite, Error> {
     let Some(s) = &r.site else { return invalid("site: required") };
     let name = authorized(p, "site.name", &s.name)?;
     let m = Mask::new(r.update_mask.as_ref(), SITE_FIELDS)?;
@@ -46,10 +53,7 @@ pub(crate) fn update_site(p: &Principal, r: &pb::UpdateSiteRequest) -> Result<Up
     Ok(Update { name, patch, version: s.version })
 }
 
-pub(crate) fn create_structure(
-    p: &Principal,
-    r: &pb::CreateStructureRequest,
-) -> Result<Create<StructureName, NewStructure>, Error> {
+pub(crate) fn create_structure(p: &Principal, r: &pb::CreateStructureRequest) -> Result<CreateStructure, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let s = r.structure.clone().unwrap_or_default();
     let new = NewStructure {
@@ -61,10 +65,7 @@ pub(crate) fn create_structure(
     Ok(Create { name, new, request_id: request_id(&r.request_id)? })
 }
 
-pub(crate) fn update_structure(
-    p: &Principal,
-    r: &pb::UpdateStructureRequest,
-) -> Result<Update<StructureName, StructurePatch>, Error> {
+pub(crate) fn update_structure(p: &Principal, r: &pb::UpdateStructureRequest) -> Result<UpdateStructure, Error> {
     let Some(s) = &r.structure else { return invalid("structure: required") };
     let name = authorized(p, "structure.name", &s.name)?;
     let m = Mask::new(r.update_mask.as_ref(), STRUCTURE_FIELDS)?;
@@ -77,10 +78,7 @@ pub(crate) fn update_structure(
     Ok(Update { name, patch, version: s.version })
 }
 
-pub(crate) fn create_element(
-    p: &Principal,
-    r: &pb::CreateElementRequest,
-) -> Result<Create<ElementName, NewElement>, Error> {
+pub(crate) fn create_element(p: &Principal, r: &pb::CreateElementRequest) -> Result<CreateElement, Error> {
     let parent: StructureName = authorized(p, "parent", &r.parent)?;
     let e = r.element.clone().unwrap_or_default();
     let new = NewElement {
