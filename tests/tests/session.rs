@@ -300,7 +300,7 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
     // (d) a token without the site is refused through the gateway.
     site(&sb, "elsewhere").await;
     let other = sb.token(pb::Role::Inspector, &["elsewhere"]).await;
-    let refused = join(&sb, &other, hello(K::MrHeadset, "intruder", "m_q1", "")).await.err().expect("must be refused");
+    let refused = join(&sb, &other, hello(K::MrHeadset, "intruder", "m_q1", "")).await.expect_err("must be refused");
     assert_eq!(refused.code(), Code::PermissionDenied, "{refused:?}");
 
     // (c) a second, fresh session server sees the annotation stored through
@@ -320,12 +320,7 @@ async fn shared_frame_annotations_poses_snapshot_restart_access_and_robot() {
         sites: vec![SITE.into()],
         issued_at: 0,
     };
-    let mut client = SessionServiceClient::with_interceptor(channel, move |mut req: tonic::Request<()>| {
-        let mut headers = http::HeaderMap::new();
-        principal.sign_into(&secret, &mut headers);
-        *req.metadata_mut() = tonic::metadata::MetadataMap::from_headers(headers);
-        Ok(req)
-    });
+    let mut client = SessionServiceClient::with_interceptor(channel, sim_client::Sign::new(principal, &secret));
     let (tx, out) = outbound(hello(K::MrHeadset, "mr-1", "m_q1", &al("mr-1")));
     let fresh = peer(tx, client.join(out).await).await.unwrap();
     assert_eq!(fresh.snapshot.annotations.len(), 1, "{:?}", fresh.snapshot);
