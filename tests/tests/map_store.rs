@@ -213,6 +213,12 @@ async fn crud_pagination_idempotency_conflict_and_spatial_filters() {
         "message names the current version: {}",
         err.message()
     );
+    let current = err.metadata().get(sim_kit::service_error::CURRENT_VERSION_HEADER).and_then(|v| v.to_str().ok());
+    assert_eq!(
+        current,
+        Some(updated.version.to_string().as_str()),
+        "the version travels as metadata through the gateway"
+    );
 
     // Delete, then NOT_FOUND.
     ms.delete_annotation(authed(&tok, pb::DeleteAnnotationRequest { name: a1.name.clone(), version: 0 }))
