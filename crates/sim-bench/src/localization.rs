@@ -60,7 +60,7 @@ fn rigid(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTransfor
 
 async fn fresh_database() -> anyhow::Result<String> {
     let admin =
-        std::env::var("SIM_TEST_ADMIN_URL").unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
+        std::env::var(sim_kit::env::TEST_ADMIN_URL).unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
     let name = format!("sim_bench_{}", uuid::Uuid::new_v4().simple());
     let mut conn =
         <sqlx::PgConnection as sqlx::Connection>::connect(&admin).await.with_context(|| format!("connect {admin}"))?;
@@ -99,7 +99,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         other => bail!("--features: orb, sift or xfeat, got {other:?}"),
     };
     let ds = sim_data::tum::load(&args.dataset)?;
-    let camera = ds.camera.to_pb();
+    let camera = sim_kit::convert::camera_to_pb(&ds.camera);
     if let Some(f) = &args.log {
         sim_kit::telemetry::init(sim_kit::telemetry::LogFormat::Human, f);
     }

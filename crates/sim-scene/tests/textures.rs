@@ -87,7 +87,7 @@ fn fallback_without_data_dir_is_procedural() {
 #[test]
 fn photos_load_when_the_data_dir_exists() {
     let Some(dir) = data_dir() else {
-        eprintln!("SIM_DATA_DIR / ../shared/data absent: photo path not tested");
+        eprintln!("no data directory (SIM_DATA_DIR or ../shared/data): photo path not tested");
         return;
     };
     let photos = photo_paths(&dir);

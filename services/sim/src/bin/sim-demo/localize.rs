@@ -137,7 +137,7 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
     let (mut errs, mut queries, mut good) = (Vec::new(), 0usize, 0usize);
     let source = if let Some(data) = data {
         let seq = sim_data::tum::load(&data)?;
-        let camera = seq.camera.to_pb();
+        let camera = sim_kit::convert::camera_to_pb(&seq.camera);
         let refs: Vec<usize> = (0..seq.frames.len()).step_by(2).collect();
         let mut anchors = 0;
         for w in refs.windows(2) {

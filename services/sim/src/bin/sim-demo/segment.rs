@@ -27,13 +27,13 @@ const OK_IOU: f64 = 0.85;
 
 /// The GrabCut image used (first by name, or `SIM_DEMO_GRABCUT_IMAGE`), if the data is present.
 fn grabcut() -> anyhow::Result<Option<(String, Image, Mask)>> {
-    let Some(root) = std::env::var_os("SIM_DATA_DIR").map(PathBuf::from) else { return Ok(None) };
+    let Some(root) = std::env::var_os(sim_kit::env::DATA_DIR).map(PathBuf::from) else { return Ok(None) };
     let dir = root.join("grabcut");
     if !dir.join("images").is_dir() {
         return Ok(None);
     }
     let pairs = dataset_pairs(&dir)?;
-    let want = std::env::var("SIM_DEMO_GRABCUT_IMAGE").ok();
+    let want = std::env::var(sim_kit::env::DEMO_GRABCUT_IMAGE).ok();
     let Some((name, ip, mp)) = pairs.into_iter().find(|p| want.as_ref().is_none_or(|w| *w == p.0)) else {
         return Ok(None);
     };
