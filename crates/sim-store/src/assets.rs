@@ -177,7 +177,7 @@ impl Store {
     }
 
     /// The asset `name`.
-    pub async fn get_asset(&self, name: &AssetName) -> Result<AssetRow> {
+    pub(crate) async fn get_asset(&self, name: &AssetName) -> Result<AssetRow> {
         let q = sqlx::query(sqlx::AssertSqlSafe(format!(
             "SELECT {A_COLS} FROM map_assets WHERE site_id = $1 AND map_id = $2 AND id = $3"
         )));

@@ -34,12 +34,12 @@ pub enum Error {
 
 impl Error {
     /// Shorthand for [`Error::NotFound`].
-    pub fn not_found(kind: &'static str, name: impl std::fmt::Display) -> Error {
+    pub(crate) fn not_found(kind: &'static str, name: impl std::fmt::Display) -> Error {
         Error::NotFound { kind, name: name.to_string() }
     }
 
     /// Shorthand for [`Error::InvalidArgument`].
-    pub fn invalid(msg: impl Into<String>) -> Error {
+    pub(crate) fn invalid(msg: impl Into<String>) -> Error {
         Error::InvalidArgument(msg.into())
     }
 

@@ -46,7 +46,7 @@ pub use page::{Page, PageRequest};
 pub use sim_geometry::NamedTransform;
 
 /// The embedded migrations of `migrations/`.
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
 
 /// Handle on the map store database and object store. Cheap to clone.
 #[derive(Debug, Clone)]
@@ -60,7 +60,7 @@ pub struct Store {
 impl Store {
     /// Connects to `url` with at most `max_conns` pooled connections, with a
     /// local-filesystem object store under `./target/sim-objects`. Use
-    /// [`Store::with_objects`] to choose another object store.
+    /// [`Store::connect_with`] to choose another object store.
     pub async fn connect(url: &str, max_conns: u32) -> Result<Store> {
         let objects = LocalObjects::open("./target/sim-objects").await?;
         Self::connect_with(url, max_conns, Arc::new(objects)).await
@@ -74,17 +74,6 @@ impl Store {
             .connect(url)
             .await?;
         Ok(Store { pool, objects })
-    }
-
-    /// A store over an existing pool.
-    pub fn new(pool: PgPool, objects: Arc<dyn Objects>) -> Store {
-        Store { pool, objects }
-    }
-
-    /// Replaces the object store.
-    pub fn with_objects(mut self, objects: Arc<dyn Objects>) -> Store {
-        self.objects = objects;
-        self
     }
 
     /// Applies pending migrations (idempotent; safe with concurrent servers,

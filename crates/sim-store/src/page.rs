@@ -16,22 +16,22 @@ pub const MAX_PAGE_SIZE: i64 = 1000;
 
 /// Decoded page position: the sort key of the last row already returned.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Cursor {
-    pub create_time: DateTime<Utc>,
+pub(crate) struct Cursor {
+    pub(crate) create_time: DateTime<Utc>,
     /// Id parts after the time (one id, or `inspection_id, id` for annotations).
-    pub keys: Vec<String>,
+    pub(crate) keys: Vec<String>,
 }
 
 impl Cursor {
     /// The token string of this cursor for a query of `scope`.
-    pub fn encode(&self, scope: u64) -> String {
+    pub(crate) fn encode(&self, scope: u64) -> String {
         let raw = format!("{scope:016x}|{}|{}", self.create_time.timestamp_micros(), self.keys.join("/"));
         base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(raw)
     }
 
     /// Parses a token of a query of `scope`; `expected_keys` is how many id
     /// parts the list sorts by.
-    pub fn decode(token: &str, expected_keys: usize, scope: u64) -> Result<Cursor> {
+    pub(crate) fn decode(token: &str, expected_keys: usize, scope: u64) -> Result<Cursor> {
         let bad = || Error::invalid("page_token: malformed page token");
         let raw = base64::engine::general_purpose::URL_SAFE_NO_PAD.decode(token).map_err(|_| bad())?;
         let raw = String::from_utf8(raw).map_err(|_| bad())?;
@@ -84,7 +84,7 @@ impl PageRequest {
     }
 
     /// The decoded cursor, if a token was given.
-    pub fn cursor(&self, expected_keys: usize) -> Result<Option<Cursor>> {
+    pub(crate) fn cursor(&self, expected_keys: usize) -> Result<Option<Cursor>> {
         if self.token.is_empty() { Ok(None) } else { Cursor::decode(&self.token, expected_keys, self.scope).map(Some) }
     }
 

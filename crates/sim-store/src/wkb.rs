@@ -28,7 +28,7 @@ fn push_point(out: &mut Vec<u8>, p: &P3) {
 }
 
 /// WKB of a PointZ.
-pub fn point(p: P3) -> Vec<u8> {
+pub(crate) fn point(p: P3) -> Vec<u8> {
     let mut out = Vec::with_capacity(29);
     header(&mut out, POINT_Z);
     push_point(&mut out, &p);
@@ -52,7 +52,7 @@ fn polygon_into(out: &mut Vec<u8>, rings: &[Vec<P3>]) {
 
 /// WKB of a PolygonZ. Rings are given open (last point != first); they are
 /// closed here.
-pub fn polygon(rings: &[Vec<P3>]) -> Vec<u8> {
+pub(crate) fn polygon(rings: &[Vec<P3>]) -> Vec<u8> {
     let mut out = Vec::new();
     polygon_into(&mut out, rings);
     out
@@ -60,7 +60,7 @@ pub fn polygon(rings: &[Vec<P3>]) -> Vec<u8> {
 
 /// WKB of the six faces of the axis-aligned box `[min, max]` as a
 /// PolyhedralSurfaceZ (its bounding box is the box itself).
-pub fn box_surface(min: P3, max: P3) -> Vec<u8> {
+pub(crate) fn box_surface(min: P3, max: P3) -> Vec<u8> {
     let [x0, y0, z0] = min;
     let [x1, y1, z1] = max;
     let faces: [[P3; 4]; 6] = [
@@ -118,14 +118,14 @@ impl Reader<'_> {
 
 /// A decoded geometry.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Geometry {
+pub(crate) enum Geometry {
     Point(P3),
     /// Rings, each open (closing point removed).
     Polygon(Vec<Vec<P3>>),
 }
 
 /// Decodes a PointZ or PolygonZ from WKB.
-pub fn decode(wkb: &[u8]) -> Result<Geometry> {
+pub(crate) fn decode(wkb: &[u8]) -> Result<Geometry> {
     let mut r = Reader { buf: wkb, le: true };
     match r.header()? {
         POINT_Z => Ok(Geometry::Point(r.p3()?)),

@@ -1,10 +1,10 @@
 //! Map store gRPC service: a thin layer over [`sim_store`] implementing
 //! `sim.v1.MapStoreService`.
 //!
-//! Every RPC verifies the signed principal, then [`validate`]s its request
-//! into a typed value (names parsed, the caller's site checked, the payload
-//! checked), calls one store function and converts the row ([`wire`]).
-//! Errors map to gRPC codes in [`error`], once.
+//! Every RPC verifies the signed principal, then validates its request into a
+//! typed value (names parsed, the caller's site checked, the payload checked),
+//! calls one store function and converts the row (`service.rs` lists every
+//! RPC). Errors map to gRPC codes in [`error`], once.
 
 pub mod error;
 

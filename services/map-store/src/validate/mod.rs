@@ -5,7 +5,7 @@
 //! Order, for every RPC: the resource name (or parent) is parsed, the caller's
 //! access to its site is checked, then the payload is validated, so a caller
 //! learns nothing about a site it may not touch. Checks that need stored data
-//! (frames of the map a pose is in) are the handler's.
+//! (the frame of the map a pose is placed in) are the store's.
 
 pub(crate) mod inspections;
 pub(crate) mod maps;
@@ -31,8 +31,6 @@ pub(crate) const MAX_LONG_TEXT: usize = 16 * 1024;
 pub(crate) const MAX_FRAME: usize = 128;
 /// Longest accepted request id.
 const MAX_REQUEST_ID: usize = 128;
-/// Largest accepted page size.
-const MAX_PAGE_SIZE: i32 = 1000;
 
 /// A create: the new resource's name, its fields, the idempotency key.
 #[derive(Debug)]
@@ -202,9 +200,9 @@ macro_rules! paged {
 paged! { ListSitesRequest, ListStructuresRequest, ListElementsRequest, ListMapsRequest, ListAnchorsRequest,
     ListPanoramasRequest, ListInspectionsRequest, ListAnnotationsRequest, ListAlignmentsRequest }
 
-/// The page of a List request (default 50, at most 1000), its tokens bound to
-/// every other field of the request: a token sent with another parent or
-/// filter is INVALID_ARGUMENT.
+/// The page of a List request (default 50, at most 1000: [`PageRequest::new`]),
+/// its tokens bound to every other field of the request: a token sent with
+/// another parent or filter is INVALID_ARGUMENT.
 pub(crate) fn page_of<R: Paged>(r: &R) -> Result<PageRequest, Error> {
     let mut query = r.clone();
     let (size, token) = query.page_fields();
@@ -212,7 +210,7 @@ pub(crate) fn page_of<R: Paged>(r: &R) -> Result<PageRequest, Error> {
     if size < 0 {
         return invalid("page_size: must not be negative");
     }
-    Ok(PageRequest::new(size.min(MAX_PAGE_SIZE), token).scoped(&query.encode_to_vec()))
+    Ok(PageRequest::new(size, token).scoped(&query.encode_to_vec()))
 }
 
 /// A List request whose only parameter is its parent.
