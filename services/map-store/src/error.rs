@@ -23,7 +23,8 @@ pub enum Error {
     /// The caller may not touch the site it named.
     #[error(transparent)]
     Denied(#[from] AccessDenied),
-    /// The client's upload stream failed.
+    /// The client's upload stream broke (its status is passed on, as
+    /// `sim_kit::service_error::Upstream` does for other services' answers).
     #[error("upload stream: {}", .0.message())]
     Receive(tonic::Status),
     /// An asset's bytes could not be read while streaming them.

@@ -188,7 +188,7 @@ service! {
 impl Svc {
     /// Every site for a caller with access to all, else the caller's sites.
     #[instrument(name = "map_store.site.list", skip_all)]
-    pub(crate) async fn list_sites(&self, r: Request<pb::ListSitesRequest>) -> Result<pb::ListSitesResponse, Error> {
+    async fn list_sites(&self, r: Request<pb::ListSitesRequest>) -> Result<pb::ListSitesResponse, Error> {
         let p = self.caller(&r)?;
         let only = p.require_all_sites().is_err().then(|| p.sites.clone());
         let out = self.store.list_sites(only.as_deref(), &validate::page_of(r.get_ref())?).await?;
@@ -197,16 +197,13 @@ impl Svc {
     }
 
     #[instrument(name = "map_store.anchor.get", skip_all, fields(name = %r.get_ref().name))]
-    pub(crate) async fn get_anchor(&self, r: Request<pb::GetAnchorRequest>) -> Result<pb::Anchor, Error> {
+    async fn get_anchor(&self, r: Request<pb::GetAnchorRequest>) -> Result<pb::Anchor, Error> {
         let v = vm::get_anchor(&self.caller(&r)?, r.get_ref())?;
         Ok(self.store.get_anchor(&v.name, v.full).await?.into_pb())
     }
 
     #[instrument(name = "map_store.anchor.list", skip_all, fields(parent = %r.get_ref().parent))]
-    pub(crate) async fn list_anchors(
-        &self,
-        r: Request<pb::ListAnchorsRequest>,
-    ) -> Result<pb::ListAnchorsResponse, Error> {
+    async fn list_anchors(&self, r: Request<pb::ListAnchorsRequest>) -> Result<pb::ListAnchorsResponse, Error> {
         let v = vm::list_anchors(&self.caller(&r)?, r.get_ref())?;
         let out = self.store.list_anchors(&v.parent, v.filter.near, v.filter.full, &v.page).await?;
         let anchors = out.items.into_iter().map(IntoPb::into_pb).collect();
