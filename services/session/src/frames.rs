@@ -39,7 +39,12 @@ struct Aligned {
 /// inverse follows from them).
 impl PartialEq for Frame {
     fn eq(&self, other: &Self) -> bool {
-        self.local == other.local && self.local_to_ref() == other.local_to_ref()
+        // `to_ref.from_frame` is `local`: compared once.
+        self.local == other.local
+            && match (self.local_to_ref(), other.local_to_ref()) {
+                (Some(a), Some(b)) => a.iso == b.iso && a.to_frame == b.to_frame,
+                (a, b) => a.is_none() && b.is_none(),
+            }
     }
 }
 

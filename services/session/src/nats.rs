@@ -51,11 +51,6 @@ pub struct NatsBus {
 pub const DEFAULT_PREFIX: &str = "sim";
 
 impl NatsBus {
-    /// Connects with the [`DEFAULT_PREFIX`].
-    pub async fn connect(url: &str, replay_log: usize) -> Result<Self, Error> {
-        Self::connect_with_prefix(url, replay_log, DEFAULT_PREFIX).await
-    }
-
     /// Connects; `prefix` (letters, digits, `-`, `_`) separates deployments
     /// that share one NATS server: subjects `{prefix}.session.{site}.{inspection}`,
     /// streams `{PREFIX}_SESSION_{site}_{inspection}`.

@@ -28,13 +28,13 @@ use tonic::Status;
 #[derive(Debug, Default)]
 pub struct Stats {
     /// Poses overwritten in a slot before they were sent (coalesced).
-    pub coalesced_poses: AtomicU64,
+    pub(crate) coalesced_poses: AtomicU64,
     /// Poses handed to a response stream.
-    pub delivered_poses: AtomicU64,
+    pub(crate) delivered_poses: AtomicU64,
     /// Pose batches handed to a response stream.
-    pub pose_batches: AtomicU64,
+    pub(crate) pose_batches: AtomicU64,
     /// Stalled participants whose queue was replaced by a snapshot.
-    pub resyncs: AtomicU64,
+    pub(crate) resyncs: AtomicU64,
 }
 
 impl Stats {
