@@ -1,5 +1,6 @@
 //! Authentication and authorization at the gateway and the backends.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 use sim_proto::v1 as pb;
 use sim_proto::v1::map_store_service_client::MapStoreServiceClient;
 use sim_tests::*;

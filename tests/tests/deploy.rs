@@ -3,6 +3,7 @@
 //! `buf lint`. Both tools are installed by scripts/setup.sh; without them the
 //! tests print a skip line, except under CI=true where they fail.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 use std::path::PathBuf;
 use std::process::Command;
 

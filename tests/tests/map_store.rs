@@ -1,5 +1,6 @@
 //! Map store through the gateway with real tokens against a real PostGIS.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 use sim_proto::v1 as pb;
 use sim_tests::*;
 use tonic::Code;

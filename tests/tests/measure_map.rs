@@ -2,6 +2,7 @@
 //! asset is uploaded to the real map store (PostGIS + object store), then the
 //! segmentation service downloads, checks, parses and ray casts it.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
 use sim_proto::v1::upload_map_asset_request::Payload;

@@ -1,5 +1,6 @@
 //! Health, reflection, UNIMPLEMENTED capabilities and bad input through the gateway.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 use sim_proto::v1 as pb;
 use sim_proto::v1::localization_service_client::LocalizationServiceClient;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
@@ -25,10 +26,10 @@ const API: [&str; 5] = [
 async fn serving(ch: Channel, service: &str) -> bool {
     let mut h = HealthClient::new(ch);
     for _ in 0..60 {
-        if let Ok(r) = h.check(HealthCheckRequest { service: service.into() }).await {
-            if r.into_inner().status == 1 {
-                return true;
-            }
+        if let Ok(r) = h.check(HealthCheckRequest { service: service.into() }).await
+            && r.into_inner().status == 1
+        {
+            return true;
         }
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }

@@ -3,6 +3,7 @@
 //! file contents, so the unit tests at the bottom show that it catches a
 //! violation, and the `tree_*` tests run it over the workspace.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 use std::path::{Path, PathBuf};
 
 /// Domain library crates: algorithms and data, no gRPC and no service plumbing.

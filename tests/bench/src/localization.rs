@@ -59,8 +59,8 @@ fn rigid(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTransfor
 }
 
 async fn fresh_database() -> anyhow::Result<String> {
-    let admin =
-        std::env::var(sim_kit::env::TEST_ADMIN_URL).unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
+    let admin = std::env::var(sim_kit::env::TEST_ADMIN_URL)
+        .unwrap_or_else(|_| "postgres://sim:sim@127.0.0.1:5432/postgres".into());
     let name = format!("sim_bench_{}", uuid::Uuid::new_v4().simple());
     let mut conn =
         <sqlx::PgConnection as sqlx::Connection>::connect(&admin).await.with_context(|| format!("connect {admin}"))?;
@@ -153,14 +153,14 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
                     height: camera.height,
                     units_per_metre: 5000.0,
                 }),
-                camera: Some(camera.clone()),
+                camera: Some(camera),
                 reference_pose: rigid("c_r", "m_r", &ds.frames[i].pose),
             })
         } else {
             let posed = |k: usize| -> anyhow::Result<pb::PosedImage> {
                 Ok(pb::PosedImage {
                     image: png(rgb(k)?),
-                    camera: Some(camera.clone()),
+                    camera: Some(camera),
                     pose: rigid("c_r", "m_r", &ds.frames[k].pose),
                 })
             };
@@ -189,7 +189,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             let req = pb::LocalizeRequest {
                 map: map.clone(),
                 image: png(rgb(q)?),
-                camera: Some(camera.clone()),
+                camera: Some(camera),
                 local_pose: rigid("c_q", "m_q", &Isometry3::identity()),
                 feature_type: ft as i32,
                 ..Default::default()

@@ -69,7 +69,7 @@ async fn localize(
     let req = pb::LocalizeRequest {
         map: map.into(),
         image: png(image),
-        camera: Some(k.clone()),
+        camera: Some(*k),
         local_pose: Some(rigid_to_pb("c_q", "m_q", &Isometry3::identity())),
         ..Default::default()
     };
@@ -144,7 +144,7 @@ pub async fn run(channel: Channel, tok: &str, site: &str) -> anyhow::Result<Valu
             let posed = |i: usize| -> anyhow::Result<pb::PosedImage> {
                 Ok(pb::PosedImage {
                     image: png(std::fs::read(&seq.frames[i].rgb)?),
-                    camera: Some(camera.clone()),
+                    camera: Some(camera),
                     pose: Some(rigid_to_pb("c_r", "m_r", &seq.frames[i].pose)),
                 })
             };

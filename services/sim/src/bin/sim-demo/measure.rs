@@ -70,7 +70,7 @@ pub async fn run(channel: Channel, tok: &str, inspection: &str) -> anyhow::Resul
             (region.exterior.unwrap_or_default(), "segment", iou)
         }
         Err(e) if e.code() == tonic::Code::Unimplemented => {
-            let pts = sp.boundary_world.iter().filter_map(|p| px(p)).map(|p| pb::Point2 { x: p.x, y: p.y }).collect();
+            let pts = sp.boundary_world.iter().filter_map(px).map(|p| pb::Point2 { x: p.x, y: p.y }).collect();
             (pb::Polygon2 { points: pts }, "projected ground truth (Segment not available)", None)
         }
         Err(e) => return Err(e.into()),
