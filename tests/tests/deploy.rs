@@ -58,24 +58,17 @@ fn protos_pass_buf_lint() {
     );
 }
 
-/// Every `SIM_*` name the code defines (the env modules), to catch a typo in
-/// a manifest that would silently fall back to a default.
+/// Every `SIM_*` name the code defines (`crates/sim-env`, the one env
+/// module), to catch a typo in a manifest that would silently fall back to a
+/// default.
 fn known_env_names() -> Vec<String> {
-    let mut files = vec![root().join("crates/sim-kit/src/env.rs")];
-    for svc in std::fs::read_dir(root().join("services")).expect("services dir").flatten() {
-        files.push(svc.path().join("src/env.rs"));
-        files.push(svc.path().join("src/lib.rs"));
-    }
-    let mut names = Vec::new();
-    for f in files {
-        let Ok(text) = std::fs::read_to_string(&f) else { continue };
-        for part in text.split('"').skip(1).step_by(2) {
-            if part.starts_with("SIM_") || part == "ORT_DYLIB_PATH" {
-                names.push(part.to_string());
-            }
-        }
-    }
-    names
+    let text = std::fs::read_to_string(root().join("crates/sim-env/src/lib.rs")).expect("the env module");
+    text.split('"')
+        .skip(1)
+        .step_by(2)
+        .filter(|part| part.starts_with("SIM_") || *part == "ORT_DYLIB_PATH")
+        .map(str::to_string)
+        .collect()
 }
 
 fn docs(path: &std::path::Path) -> Vec<serde_yaml_ng::Value> {
