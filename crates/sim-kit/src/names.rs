@@ -82,34 +82,6 @@ fn split<'a, const N: usize>(
     Ok(ids)
 }
 
-/// Untyped parsing, kept only while callers move to the typed names above.
-/// (Being removed in this change: do not add callers.)
-pub fn parse<'a>(
-    field: &'static str,
-    name: &'a str,
-    collections: &[&str],
-    allow_wildcard_last: bool,
-) -> Result<Vec<&'a str>, NameError> {
-    let bad = || NameError::Pattern { field, pattern: "a resource name", got: excerpt(name) };
-    let parts: Vec<&str> = name.split('/').collect();
-    if parts.len() != collections.len() * 2 {
-        return Err(bad());
-    }
-    let mut ids = Vec::with_capacity(collections.len());
-    for (i, c) in collections.iter().enumerate() {
-        if parts[2 * i] != *c {
-            return Err(bad());
-        }
-        let id = parts[2 * i + 1];
-        let last = i + 1 == collections.len();
-        if !(last && allow_wildcard_last && id == "-") {
-            check_id(field, id)?;
-        }
-        ids.push(id);
-    }
-    Ok(ids)
-}
-
 /// Declares a resource-name type: its fields (ids), collections and pattern.
 macro_rules! resource_name {
     (
