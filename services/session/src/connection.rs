@@ -147,14 +147,15 @@ impl Connection {
         if let In::Hello(h) = msg {
             return self.hello(h).await;
         }
-        let Some(site) = self.joined.as_ref().map(|j| j.session.info.inspection.site().to_string()) else {
+        let Some(j) = self.joined.as_ref() else {
             self.outbox.error(&Error::invalid("the first message of a session stream must be hello"), "");
             return Ok(());
         };
         let res = match msg {
             In::Hello(_) => return Ok(()),
             In::Pose(p) => self.pose(p).await,
-            In::Alignment(name) => match validate::alignment_name("alignment", &name, &site) {
+            In::Alignment(name) => match validate::alignment_name("alignment", &name, j.session.info.inspection.site())
+            {
                 Ok(name) => self.realign(name).await,
                 Err(e) => Err(e),
             },

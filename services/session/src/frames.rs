@@ -38,6 +38,7 @@ struct Aligned {
 /// Two frames are the same when their local frame and alignment are (the
 /// inverse follows from them).
 impl PartialEq for Frame {
+    #[inline]
     fn eq(&self, other: &Self) -> bool {
         // `to_ref.from_frame` is `local`: compared once.
         self.local == other.local
