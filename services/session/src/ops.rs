@@ -25,17 +25,12 @@ pub(crate) struct Ctx<'a> {
     pub outbox: &'a Outbox,
 }
 
-impl Ctx<'_> {
-    /// A version conflict on `name`: ABORTED with the stored version, from the
-    /// store's answer or else read back from the store.
-    async fn conflict(&self, name: &AnnotationName, e: Error) -> Error {
-        if let Some(current_version) = e.details().current_version {
-            return Error::Conflict { name: name.to_string(), current_version };
-        }
-        match self.hub.store.get_annotation(self.principal, name).await {
-            Ok(a) => Error::Conflict { name: name.to_string(), current_version: a.version },
-            Err(e) => e,
-        }
+/// A version conflict on `name`: ABORTED with the version the map store
+/// reports as stored (metadata `sim-current-version`).
+fn conflict(name: &AnnotationName, e: Error) -> Error {
+    match e.details().current_version {
+        Some(current_version) => Error::Conflict { name: name.to_string(), current_version },
+        None => e,
     }
 }
 
@@ -91,7 +86,7 @@ pub(crate) async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOpera
             let req =
                 pb::UpdateAnnotationRequest { annotation: Some(frames::annotation(&annotation, to_ref)), update_mask };
             let stored = match store.update_annotation(cx.principal, req).await {
-                Err(e) if e.is_store(Code::Aborted) => return Err(cx.conflict(&name, e).await),
+                Err(e) if e.is_store(Code::Aborted) => return Err(conflict(&name, e)),
                 r => r?,
             };
             ack(&stored);
@@ -104,7 +99,7 @@ pub(crate) async fn annotation(cx: &Ctx<'_>, j: &Joined, op: pb::AnnotationOpera
             let key = name.to_string();
             match store.delete_annotation(cx.principal, &name, version).await {
                 Ok(()) => {}
-                Err(e) if e.is_store(Code::Aborted) => return Err(cx.conflict(&name, e).await),
+                Err(e) if e.is_store(Code::Aborted) => return Err(conflict(&name, e)),
                 // A retried delete whose first attempt went through.
                 Err(e) if e.is_store(Code::NotFound) && session.deleted(&key) => {}
                 Err(e) => return Err(e),

@@ -73,12 +73,6 @@ impl MapStore {
         self.call(p, span, msg, |mut c, r| async move { c.get_panorama(r).await }).await
     }
 
-    pub(crate) async fn get_annotation(&self, p: &Principal, name: &AnnotationName) -> Result<pb::Annotation, Error> {
-        let msg = pb::GetAnnotationRequest { name: name.to_string() };
-        let span = tracing::info_span!("session.store.get_annotation");
-        self.call(p, span, msg, |mut c, r| async move { c.get_annotation(r).await }).await
-    }
-
     pub(crate) async fn create_annotation(
         &self,
         p: &Principal,
