@@ -37,12 +37,6 @@ use sim_proto::v1::session_service_server::SessionServiceServer;
 pub use error::Error;
 pub use outbox::Stats;
 
-/// The session's variables are named in [`sim_kit::env`]; `sim` reads this one
-/// through the session crate.
-pub mod env {
-    pub use sim_kit::env::NATS_URL;
-}
-
 /// Session service configuration.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "sim-session", about = "SIM session service: live collaboration in one shared frame")]

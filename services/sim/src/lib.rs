@@ -43,7 +43,7 @@ pub struct Config {
 
     /// NATS JetStream URL for the session service's fan-out between replicas;
     /// empty = the in-process bus (this process is the only replica).
-    #[arg(long, env = sim_session::env::NATS_URL, default_value = "")]
+    #[arg(long, env = sim_kit::env::NATS_URL, default_value = "")]
     pub nats_url: String,
 
     /// Bootstrap admin bearer token (empty = none).
