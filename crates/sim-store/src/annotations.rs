@@ -94,10 +94,10 @@ pub struct AnnotationFilter {
 }
 
 /// Selected columns; `a` is the annotation row, `i` its inspection.
-const COLS: &str = "a.site_id, a.inspection_id, a.id, a.element_structure_id, a.element_id, i.structure_id, \
+pub(crate) const COLS: &str = "a.site_id, a.inspection_id, a.id, a.element_structure_id, a.element_id, i.structure_id, \
     a.defect_type, a.geometry_kind, a.geometry_frame, ST_AsBinary(a.geometry) AS geometry_wkb, a.box_min, a.box_max, \
     a.area_m2, a.length_m, a.max_width_mm, a.condition_state, a.notes, a.author, a.version, a.create_time, a.update_time";
-const JOIN: &str = " JOIN inspections i ON i.site_id = a.site_id AND i.id = a.inspection_id";
+pub(crate) const JOIN: &str = " JOIN inspections i ON i.site_id = a.site_id AND i.id = a.inspection_id";
 
 const VERSION: &str = "SELECT version FROM annotations WHERE site_id = $1 AND inspection_id = $2 AND id = $3";
 
@@ -108,7 +108,7 @@ fn p3(v: Option<Vec<f64>>) -> Result<P3> {
     }
 }
 
-fn decode(row: &PgRow) -> Result<AnnotationRow> {
+pub(crate) fn decode(row: &PgRow) -> Result<AnnotationRow> {
     let kind: Option<String> = row.try_get("geometry_kind")?;
     let frame: String = row.try_get("geometry_frame")?;
     let geometry = match kind.as_deref() {

@@ -10,6 +10,7 @@ use crate::Store;
 use crate::assets::{A_COLS, AssetRow};
 use crate::db::{bind_key, push_page, version_error};
 use crate::error::{Error, Result, insert_error};
+use crate::georef::{self, GEO_COLS, Georeference};
 use crate::page::{Cursor, Page, PageRequest};
 use crate::wkb::P3;
 
@@ -25,6 +26,8 @@ pub struct MapRow {
     /// `(min, max)` in `frame`.
     pub bounds: Option<(P3, P3)>,
     pub assets: Vec<AssetRow>,
+    /// Where the map is on Earth, if known.
+    pub georeference: Option<Georeference>,
     pub version: i64,
     pub create_time: DateTime<Utc>,
     pub update_time: DateTime<Utc>,
@@ -46,6 +49,7 @@ pub struct NewMap {
     pub kind: i32,
     pub frame: String,
     pub bounds: Option<Bounds>,
+    pub georeference: Option<Georeference>,
 }
 
 /// Changes to a map; `None` leaves a field unchanged.
@@ -55,9 +59,11 @@ pub struct MapPatch {
     pub kind: Option<i32>,
     pub frame: Option<String>,
     pub bounds: Option<Option<Bounds>>,
+    pub georeference: Option<Option<Georeference>>,
 }
 
-const COLS: &str = "site_id, id, display_name, kind, frame, bounds_min, bounds_max, version, create_time, update_time";
+const COLS: &str = "site_id, id, display_name, kind, frame, bounds_min, bounds_max, version, create_time, update_time, \
+    geo_latitude, geo_longitude, geo_height, geo_qw, geo_qx, geo_qy, geo_qz, geo_tx, geo_ty, geo_tz";
 const VERSION: &str = "SELECT version FROM maps WHERE site_id = $1 AND id = $2";
 
 /// `InvalidArgument` unless `bounds` are in the map frame `frame`.
@@ -78,11 +84,13 @@ fn decode(row: &PgRow) -> Result<MapRow> {
         (None, None) => None,
         _ => return Err(Error::Corrupt("map bounds must have 3 values".into())),
     };
+    let frame: String = row.try_get("frame")?;
     Ok(MapRow {
         name: MapName::new(row.try_get::<String, _>("site_id")?, row.try_get::<String, _>("id")?)?,
         display_name: row.try_get("display_name")?,
         kind: row.try_get("kind")?,
-        frame: row.try_get("frame")?,
+        georeference: georef::decode(row, &frame)?,
+        frame,
         bounds,
         assets: Vec::new(),
         version: row.try_get("version")?,
@@ -119,9 +127,11 @@ impl Store {
     /// Creates map `name`; idempotent on `request_id`.
     pub async fn create_map(&self, name: &MapName, new: &NewMap, request_id: Option<&str>) -> Result<MapRow> {
         check_bounds(new.bounds.as_ref(), &new.frame)?;
+        georef::check(new.georeference.as_ref(), &new.frame)?;
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "INSERT INTO maps (site_id, id, display_name, kind, frame, bounds_min, bounds_max, request_id) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8) ON CONFLICT (site_id, request_id) DO NOTHING RETURNING {COLS}"
+            "INSERT INTO maps (site_id, id, display_name, kind, frame, bounds_min, bounds_max, request_id, {GEO_COLS}) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18) \
+             ON CONFLICT (site_id, request_id) DO NOTHING RETURNING {COLS}"
         )));
         let row = bind_key(row, name)
             .bind(&new.display_name)
@@ -129,7 +139,8 @@ impl Store {
             .bind(&new.frame)
             .bind(new.bounds.as_ref().map(|b| b.min.to_vec()))
             .bind(new.bounds.as_ref().map(|b| b.max.to_vec()))
-            .bind(request_id)
+            .bind(request_id);
+        let row = georef::bind(row, new.georeference.as_ref())
             .fetch_optional(&self.pool)
             .await
             .map_err(|e| insert_error(e, "map", name, |_| Error::not_found("site", name.site_name())))?;
@@ -200,10 +211,35 @@ impl Store {
             };
             check_bounds(Some(b), &frame)?;
         }
+        let geo = patch.georeference.clone().flatten();
+        if geo.is_some() || patch.frame.is_some() {
+            let frame = match &patch.frame {
+                Some(f) => f.clone(),
+                None => self.map_frame(name).await?,
+            };
+            match &geo {
+                Some(g) => georef::check(Some(g), &frame)?,
+                None if patch.georeference.is_none() => {
+                    if let Some(g) = self.get_map(name).await?.georeference {
+                        georef::check(Some(&g), &frame).map_err(|_| {
+                            Error::invalid("map.frame: the georeference maps the old frame; update both together")
+                        })?;
+                    }
+                }
+                None => {}
+            }
+        }
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE maps SET display_name = COALESCE($3, display_name), kind = COALESCE($4, kind), \
              frame = COALESCE($5, frame), bounds_min = CASE WHEN $6 THEN $7 ELSE bounds_min END, \
-             bounds_max = CASE WHEN $6 THEN $8 ELSE bounds_max END, version = version + 1, update_time = now() \
+             bounds_max = CASE WHEN $6 THEN $8 ELSE bounds_max END, version = version + 1, update_time = now(), \
+             geo_latitude = CASE WHEN $10 THEN $11 ELSE geo_latitude END, \
+             geo_longitude = CASE WHEN $10 THEN $12 ELSE geo_longitude END, \
+             geo_height = CASE WHEN $10 THEN $13 ELSE geo_height END, \
+             geo_qw = CASE WHEN $10 THEN $14 ELSE geo_qw END, geo_qx = CASE WHEN $10 THEN $15 ELSE geo_qx END, \
+             geo_qy = CASE WHEN $10 THEN $16 ELSE geo_qy END, geo_qz = CASE WHEN $10 THEN $17 ELSE geo_qz END, \
+             geo_tx = CASE WHEN $10 THEN $18 ELSE geo_tx END, geo_ty = CASE WHEN $10 THEN $19 ELSE geo_ty END, \
+             geo_tz = CASE WHEN $10 THEN $20 ELSE geo_tz END \
              WHERE site_id = $1 AND id = $2 AND ($9 = 0 OR version = $9) RETURNING {COLS}"
         )));
         let row = bind_key(row, name)
@@ -214,8 +250,8 @@ impl Store {
             .bind(bounds.as_ref().map(|b| b.min.to_vec()))
             .bind(bounds.as_ref().map(|b| b.max.to_vec()))
             .bind(expected_version)
-            .fetch_optional(&self.pool)
-            .await?;
+            .bind(patch.georeference.is_some());
+        let row = georef::bind(row, geo.as_ref()).fetch_optional(&self.pool).await?;
         match row {
             Some(row) => self.one_map(row).await,
             None => Err(version_error(&self.pool, VERSION, name).await),

@@ -7,6 +7,7 @@ use sim_kit::names::NameError;
 use sim_kit::principal::{AccessDenied, Unauthenticated};
 use sim_kit::service_error::{ErrorDetails, InvalidRequest, ServiceError};
 use sim_store::Error as Store;
+use sim_store::compare::CompareError;
 use tonic::Code;
 
 /// Why a MapStore call (or server start) failed.
@@ -33,6 +34,22 @@ pub enum Error {
     /// The server stack failed.
     #[error(transparent)]
     Serve(#[from] sim_kit::server::ServeError),
+    /// Two inspections cannot be compared (never its `Store` variant, which
+    /// becomes [`Error::Store`]).
+    #[error(transparent)]
+    Compare(CompareError),
+    /// An export could not be encoded (a bug, never the client's input).
+    #[error("export: {0}")]
+    Export(String),
+}
+
+impl From<CompareError> for Error {
+    fn from(e: CompareError) -> Self {
+        match e {
+            CompareError::Store(s) => Error::Store(s),
+            e => Error::Compare(e),
+        }
+    }
 }
 
 impl From<NameError> for Error {
@@ -60,10 +77,13 @@ impl ServiceError for Error {
             Error::Store(Store::Conflict { .. }) => Code::Aborted,
             Error::Store(Store::InvalidArgument(_)) | Error::Invalid(_) => Code::InvalidArgument,
             Error::Store(s) if s.is_unavailable() => Code::Unavailable,
-            Error::Store(_) | Error::ReadAsset(_) | Error::Serve(_) => Code::Internal,
+            Error::Store(_) | Error::ReadAsset(_) | Error::Serve(_) | Error::Export(_) => Code::Internal,
             Error::Unauthenticated(_) => Code::Unauthenticated,
             Error::Denied(_) => Code::PermissionDenied,
             Error::Receive(s) => s.code(),
+            Error::Compare(CompareError::SameInspection(_)) => Code::InvalidArgument,
+            Error::Compare(CompareError::TooLarge { .. }) => Code::ResourceExhausted,
+            Error::Compare(_) => Code::FailedPrecondition,
         }
     }
 
@@ -77,6 +97,7 @@ impl ServiceError for Error {
             }
             Error::ReadAsset(_) => "failed to read asset".into(),
             Error::Serve(_) => "server error".into(),
+            Error::Export(_) => "failed to encode the export".into(),
             Error::Receive(s) => s.message().into(),
             e => e.to_string(),
         }

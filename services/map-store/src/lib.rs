@@ -9,6 +9,8 @@
 pub mod error;
 
 mod assets;
+mod changes;
+mod export;
 mod service;
 mod validate;
 mod wire;

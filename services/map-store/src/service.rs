@@ -87,6 +87,7 @@ macro_rules! service {
         #[tonic::async_trait]
         impl MapStoreService for MapStore {
             type DownloadMapAssetStream = crate::assets::DownloadStream;
+            type DownloadInspectionExportStream = crate::export::ExportStream;
             $(async fn $get(&self, r: Request<pb::$get_req>) -> Result<Response<pb::$get_resp>, Status> {
                 Ok(Response::new(self.0.$get(r).await?))
             })*
@@ -182,6 +183,9 @@ service! {
         list_anchors(pb::ListAnchorsRequest) -> pb::ListAnchorsResponse;
         upload_map_asset(Streaming<pb::UploadMapAssetRequest>) -> pb::MapAsset;
         download_map_asset(pb::DownloadMapAssetRequest) -> Self::DownloadMapAssetStream;
+        get_inspection_changes(pb::GetInspectionChangesRequest) -> pb::InspectionChanges;
+        get_element_history(pb::GetElementHistoryRequest) -> pb::ElementHistory;
+        download_inspection_export(pb::DownloadInspectionExportRequest) -> Self::DownloadInspectionExportStream;
     }
 }
 

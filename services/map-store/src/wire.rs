@@ -22,7 +22,7 @@ pub(crate) trait IntoPb {
 }
 
 /// UTC time as a protobuf timestamp.
-fn ts(t: DateTime<Utc>) -> Option<prost_types::Timestamp> {
+pub(crate) fn ts(t: DateTime<Utc>) -> Option<prost_types::Timestamp> {
     Some(prost_types::Timestamp {
         seconds: t.timestamp(),
         nanos: i32::try_from(t.timestamp_subsec_nanos()).unwrap_or(0),
@@ -71,6 +71,9 @@ into_pb! {
     MapRow => Map |r| { display_name, kind, version;
         bounds: r.bounds.map(|(min, max)| box3(r.frame.clone(), min, max)), frame: r.frame,
         assets: r.assets.into_iter().map(IntoPb::into_pb).collect(),
+        georeference: r.georeference.map(|g| pb::Georeference {
+            origin: Some(pb::LatLng { latitude: g.latitude, longitude: g.longitude }),
+            ellipsoidal_height_m: g.height, map_to_enu: Some(named_to_pb(&g.map_to_enu)) }),
         create_time: ts(r.create_time), update_time: ts(r.update_time) }
     AnchorRow => Anchor |r| { feature_type, keypoint_count, features, global_descriptor, version;
         reference_pose: Some(named_to_pb(&r.pose)),

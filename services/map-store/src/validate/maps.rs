@@ -6,6 +6,7 @@ use sim_kit::names::{AnchorName, AssetName, MapName, PanoramaName, SiteName};
 use sim_proto::v1 as pb;
 use sim_store::anchors::{AnchorPatch, NewAnchor, Pinhole};
 use sim_store::assets::NewAsset;
+use sim_store::georef::Georeference;
 use sim_store::maps::{Bounds, MapPatch, NewMap};
 use sim_store::panoramas::NewPanorama;
 use sim_store::wkb::P3;
@@ -25,7 +26,7 @@ pub(crate) type ListAnchors = List<MapName, AnchorQuery>;
 pub(crate) type UpdateAnchor = Update<AnchorName, AnchorPatch>;
 pub(crate) type CreatePanorama = Create<PanoramaName, NewPanorama>;
 
-const MAP_FIELDS: &[&str] = &["display_name", "kind", "frame", "bounds"];
+const MAP_FIELDS: &[&str] = &["display_name", "kind", "frame", "bounds", "georeference"];
 const ANCHOR_FIELDS: &[&str] =
     &["reference_pose", "camera", "feature_type", "keypoint_count", "features", "global_descriptor"];
 
@@ -50,6 +51,28 @@ fn bounds(b: Option<&pb::Box3>) -> Result<Option<Bounds>, Error> {
     Ok(Some(Bounds { frame, min, max }))
 }
 
+/// A georeference: origin in range, finite height, a valid `map_to_enu`
+/// (its frames are checked against the map's by the store).
+fn georeference(g: Option<&pb::Georeference>) -> Result<Option<Georeference>, Error> {
+    let Some(g) = g else { return Ok(None) };
+    let Some(o) = &g.origin else { return invalid("map.georeference.origin: required") };
+    if !(o.latitude.is_finite() && (-90.0..=90.0).contains(&o.latitude)) {
+        return invalid("map.georeference.origin.latitude: must be in [-90, 90]");
+    }
+    if !(o.longitude.is_finite() && (-180.0..=180.0).contains(&o.longitude)) {
+        return invalid("map.georeference.origin.longitude: must be in [-180, 180]");
+    }
+    if !(g.ellipsoidal_height_m.is_finite() && g.ellipsoidal_height_m.abs() < 1.0e5) {
+        return invalid("map.georeference.ellipsoidal_height_m: must be a finite height within 100 km");
+    }
+    Ok(Some(Georeference {
+        latitude: o.latitude,
+        longitude: o.longitude,
+        height: g.ellipsoidal_height_m,
+        map_to_enu: pose("map.georeference.map_to_enu", g.map_to_enu.as_ref())?,
+    }))
+}
+
 pub(crate) fn create_map(p: &Principal, r: &pb::CreateMapRequest) -> Result<CreateMap, Error> {
     let parent: SiteName = authorized(p, "parent", &r.parent)?;
     let m = r.map.clone().unwrap_or_default();
@@ -58,6 +81,7 @@ pub(crate) fn create_map(p: &Principal, r: &pb::CreateMapRequest) -> Result<Crea
         display_name: text("map.display_name", &m.display_name, MAX_SHORT_TEXT)?,
         kind: enum_value::<pb::MapKind>("map.kind", m.kind)?,
         bounds: bounds(m.bounds.as_ref())?,
+        georeference: georeference(m.georeference.as_ref())?,
     };
     let name = parent.map(new_id("map_id", &r.map_id)?)?;
     Ok(Create { name, new, request_id: request_id(&r.request_id)? })
@@ -72,6 +96,7 @@ pub(crate) fn update_map(p: &Principal, r: &pb::UpdateMapRequest) -> Result<Upda
         display_name: mk.get("display_name", || text("map.display_name", &m.display_name, MAX_SHORT_TEXT))?,
         kind: mk.get("kind", || enum_value::<pb::MapKind>("map.kind", m.kind))?,
         bounds: mk.get("bounds", || bounds(m.bounds.as_ref()))?,
+        georeference: mk.get("georeference", || georeference(m.georeference.as_ref()))?,
     };
     Ok(Update { name, patch, version: m.version })
 }

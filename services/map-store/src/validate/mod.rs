@@ -7,6 +7,7 @@
 //! learns nothing about a site it may not touch. Checks that need stored data
 //! (the frame of the map a pose is placed in) are the store's.
 
+pub(crate) mod compare;
 pub(crate) mod inspections;
 pub(crate) mod maps;
 pub(crate) mod sites;
