@@ -1,5 +1,9 @@
 # The SIM backend as containers: PostGIS, NATS (JetStream) and the five services.
 #   SIM_INTERNAL_SECRET=... SIM_BOOTSTRAP_TOKEN=... docker compose up --build
+# Image tags are the workspace version (Cargo.toml), as scripts/images tags them.
+# The environment below is the one source of truth: tests/tests/images.rs runs
+# the stack from the images with exactly these variables (hosts and ports mapped).
+# The learned models are data: set SIM_MODELS_DIR to their directory.
 # Health checks call each service's own grpc.health.v1 (`<binary> probe`).
 version: "3.8"
 
@@ -34,6 +38,7 @@ services:
 
   map-store:
     <<: *service
+    image: sim/map-store:0.1.0
     build: { context: ., dockerfile: deploy/Dockerfile, target: map-store }
     environment:
       <<: *env
@@ -51,12 +56,15 @@ services:
 
   localization:
     <<: *service
+    image: sim/localization:0.1.0
     build: { context: ., dockerfile: deploy/Dockerfile, target: localization }
     environment:
       <<: *env
       SIM_LOCALIZATION_ADDR: 0.0.0.0:50053
       # Live sessions are told of new panoramas and recomputed alignments.
       SIM_SESSION_URL: http://session:50055
+    volumes: &models
+      - ${SIM_MODELS_DIR:-../shared/models}:/opt/sim/models:ro
     depends_on: [map-store, session]
     healthcheck:
       <<: *grpc-health
@@ -64,10 +72,12 @@ services:
 
   segmentation:
     <<: *service
+    image: sim/segmentation:0.1.0
     build: { context: ., dockerfile: deploy/Dockerfile, target: segmentation }
     environment:
       <<: *env
       SIM_SEGMENTATION_ADDR: 0.0.0.0:50054
+    volumes: *models
     depends_on: [map-store]
     healthcheck:
       <<: *grpc-health
@@ -75,6 +85,7 @@ services:
 
   session:
     <<: *service
+    image: sim/session:0.1.0
     build: { context: ., dockerfile: deploy/Dockerfile, target: session }
     environment:
       <<: *env
@@ -87,6 +98,7 @@ services:
 
   gateway:
     <<: *service
+    image: sim/gateway:0.1.0
     build: { context: ., dockerfile: deploy/Dockerfile, target: gateway }
     environment:
       <<: *env

@@ -77,6 +77,13 @@ ENV ORT_DYLIB_PATH=/opt/onnxruntime/libonnxruntime.so.${ORT_VERSION} SIM_MODELS_
 USER 10001:10001
 
 FROM base AS gateway
+# sim_store::Store::connect opens ./target/sim-objects (the gateway stores no
+# object there): it exists, owned by the service user, in the working directory,
+# so the gateway also starts on a read-only root filesystem.
+USER root
+RUN mkdir -p /var/lib/sim/gateway/target/sim-objects/.tmp && chown -R 10001:10001 /var/lib/sim/gateway
+WORKDIR /var/lib/sim/gateway
+USER 10001:10001
 COPY --from=artifacts /out/bin/sim-gateway /usr/local/bin/
 ENV SIM_GATEWAY_ADDR=0.0.0.0:50051
 EXPOSE 50051

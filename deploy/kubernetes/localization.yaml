@@ -36,6 +36,13 @@ spec:
             requests: { cpu: "1", memory: 2Gi }
             limits: { memory: 2Gi }
           securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
+          # The learned models (xfeat/, crack_unet/, ...: the models directory) at
+          # the image's SIM_MODELS_DIR.
+          volumeMounts:
+            - { name: models, mountPath: /opt/sim/models, readOnly: true }
+      volumes:
+        - name: models
+          persistentVolumeClaim: { claimName: sim-models, readOnly: true }
 ---
 apiVersion: v1
 kind: Service
@@ -46,3 +53,14 @@ spec:
   selector: { app.kubernetes.io/name: localization }
   ports:
     - { name: grpc, port: 50053, targetPort: grpc, appProtocol: kubernetes.io/h2c }
+---
+# The models directory, read by localization and segmentation: a volume holding
+# the models (xfeat/, xfeat_lighterglue/, crack_unet/), e.g. an NFS export.
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata:
+  name: sim-models
+spec:
+  accessModes: [ReadOnlyMany]
+  resources:
+    requests: { storage: 1Gi }

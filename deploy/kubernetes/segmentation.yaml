@@ -36,6 +36,13 @@ spec:
             requests: { cpu: "1", memory: 2Gi }
             limits: { memory: 2Gi }
           securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
+          # The learned models (xfeat/, crack_unet/, ...: the models directory) at
+          # the image's SIM_MODELS_DIR.
+          volumeMounts:
+            - { name: models, mountPath: /opt/sim/models, readOnly: true }
+      volumes:
+        - name: models
+          persistentVolumeClaim: { claimName: sim-models, readOnly: true }
 ---
 apiVersion: v1
 kind: Service

@@ -3,6 +3,7 @@
 
 #![allow(clippy::unwrap_used, missing_debug_implementations)]
 
+pub mod images;
 pub mod session;
 
 use clap::Parser;

@@ -163,3 +163,67 @@ fn kubernetes_manifests_are_consistent() {
         }
     }
 }
+
+fn workspace_version() -> String {
+    let text = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let section = text.split("[workspace.package]").nth(1).expect("[workspace.package]");
+    let line = section.lines().find(|l| l.trim_start().starts_with("version")).expect("workspace version");
+    line.split('"').nth(1).unwrap().to_string()
+}
+
+/// The `FROM .. AS <target>` block of deploy/Dockerfile.
+fn dockerfile_target(dockerfile: &str, target: &str) -> String {
+    let start = dockerfile.find(&format!(" AS {target}\n")).unwrap_or_else(|| panic!("Dockerfile target {target}"));
+    let rest = &dockerfile[start..];
+    let end = rest[1..].find("\nFROM ").map_or(rest.len(), |e| e + 1);
+    rest[..end].to_string()
+}
+
+/// Kubernetes, compose and the Dockerfile name the images scripts/images
+/// builds (sim/<service>, tagged with the workspace version) and agree on each
+/// service's port.
+#[test]
+fn manifests_name_the_images_scripts_images_builds() {
+    let version = workspace_version();
+    let services = ["gateway", "map-store", "localization", "segmentation", "session"];
+    let script = std::fs::read_to_string(root().join("scripts/images")).unwrap();
+    assert!(script.contains(&format!("SERVICES=({})", services.join(" "))), "scripts/images builds the five targets");
+    assert!(script.contains("--tag \"sim/$s:$tag\""), "scripts/images tags sim/<service>:<tag>");
+    let dockerfile = std::fs::read_to_string(root().join("deploy/Dockerfile")).unwrap();
+    let dir = root().join("deploy/kubernetes");
+    let kust = &docs(&dir.join("kustomization.yaml"))[0];
+    let compose = &docs(&root().join("docker-compose.yml"))[0];
+    for svc in services {
+        let image = format!("sim/{svc}");
+        let entry = kust["images"]
+            .as_sequence()
+            .unwrap()
+            .iter()
+            .find(|i| i["name"].as_str() == Some(image.as_str()))
+            .unwrap_or_else(|| panic!("kustomization lists {image}"));
+        assert_eq!(entry["newTag"].as_str(), Some(version.as_str()), "{image}: tag is the workspace version");
+        let deployment = docs(&dir.join(format!("{svc}.yaml")))
+            .into_iter()
+            .find(|d| d["kind"].as_str() == Some("Deployment"))
+            .unwrap();
+        let c = &deployment["spec"]["template"]["spec"]["containers"][0];
+        assert_eq!(c["image"].as_str(), Some(image.as_str()), "{svc}: Deployment image");
+        let port = c["ports"][0]["containerPort"].as_u64().unwrap();
+
+        let target = dockerfile_target(&dockerfile, svc);
+        assert!(target.contains(&format!("\nEXPOSE {port}\n")), "{svc}: Dockerfile exposes {port}:\n{target}");
+        let addr_var = format!("SIM_{}_ADDR", svc.replace('-', "_").to_uppercase());
+        assert!(target.contains(&format!("{addr_var}=0.0.0.0:{port}")), "{svc}: image listens on {port}");
+        assert!(target.contains(&format!("ENTRYPOINT [\"/usr/local/bin/sim-{svc}\"]")), "{svc}: entrypoint");
+
+        let cs = &compose["services"][svc];
+        assert_eq!(cs["image"].as_str(), Some(format!("{image}:{version}").as_str()), "{svc}: compose image");
+        assert_eq!(cs["build"]["target"].as_str(), Some(svc), "{svc}: compose builds its Dockerfile target");
+        assert_eq!(cs["environment"][addr_var.as_str()].as_str(), Some(format!("0.0.0.0:{port}").as_str()));
+        assert_eq!(
+            cs["healthcheck"]["test"].as_sequence().and_then(|t| t.get(1)).and_then(|v| v.as_str()),
+            Some(format!("/usr/local/bin/sim-{svc}").as_str()),
+            "{svc}: compose health check runs the service's own probe"
+        );
+    }
+}

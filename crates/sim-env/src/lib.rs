@@ -88,3 +88,7 @@ pub const TEST_ADMIN_URL: &str = "SIM_TEST_ADMIN_URL";
 pub const TEST_NATS_URL: &str = "SIM_TEST_NATS_URL";
 /// Tests: the `buf` binary for the proto lint.
 pub const BUF: &str = "SIM_BUF";
+/// Tests: tag of the service images tests/tests/images.rs checks and runs
+/// (e.g. `0.1.0` for `scripts/images --release`); unset, the tests build
+/// `<version>-dev` from the dev binaries.
+pub const TEST_IMAGE_TAG: &str = "SIM_TEST_IMAGE_TAG";
