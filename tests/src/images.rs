@@ -15,9 +15,11 @@ pub const SERVICES: [&str; 5] = ["map-store", "session", "localization", "segmen
 /// The images that carry OpenCV and ONNX Runtime.
 pub const VISION: [&str; 2] = ["localization", "segmentation"];
 /// The binaries the image tests need from the dev build (the images' and the demo).
-pub const BINARIES: [&str; 6] = ["sim-gateway", "sim-map-store", "sim-localization", "sim-segmentation", "sim-session", "sim-demo"];
+pub const BINARIES: [&str; 6] =
+    ["sim-gateway", "sim-map-store", "sim-localization", "sim-segmentation", "sim-session", "sim-demo"];
 /// The packages of [`BINARIES`]: `cargo build --bins -p ..` (scripts/test does it before the tests).
-pub const PACKAGES: [&str; 6] = ["sim-gateway", "sim-map-store", "sim-localization", "sim-segmentation", "sim-session", "sim"];
+pub const PACKAGES: [&str; 6] =
+    ["sim-gateway", "sim-map-store", "sim-localization", "sim-segmentation", "sim-session", "sim"];
 /// The non-root user every image runs as (deploy/Dockerfile, the Kubernetes securityContext).
 pub const UID: u32 = 10001;
 
@@ -78,11 +80,8 @@ fn build_images() -> Option<Images> {
     let t = Instant::now();
     // cargo holds the build directory's lock while tests run, so the binaries
     // are built before (scripts/test); a test cannot call cargo.
-    let missing: Vec<String> = BINARIES
-        .iter()
-        .filter(|b| !bin_dir().join(b).is_file())
-        .map(|b| b.to_string())
-        .collect();
+    let missing: Vec<String> =
+        BINARIES.iter().filter(|b| !bin_dir().join(b).is_file()).map(|b| b.to_string()).collect();
     assert!(
         missing.is_empty(),
         "no {missing:?} in {}: build them first: cargo build --bins {}",
@@ -166,7 +165,13 @@ impl Container {
             .collect()
     }
 
-    fn command(&self, user: Option<&str>, env: &[(String, String)], mounts: &[(PathBuf, String)], argv: &[String]) -> Command {
+    fn command(
+        &self,
+        user: Option<&str>,
+        env: &[(String, String)],
+        mounts: &[(PathBuf, String)],
+        argv: &[String],
+    ) -> Command {
         let mut c = Command::new("buildah");
         c.args(["run", "--isolation", "chroot", "--network", "host"]);
         if let Some(u) = user {
@@ -192,7 +197,12 @@ impl Container {
     pub fn spawn(&self, env: &[(String, String)], mounts: &[(PathBuf, String)], log: &Path) -> Child {
         let out = std::fs::File::create(log).unwrap();
         let err = out.try_clone().unwrap();
-        self.command(None, env, mounts, &self.entrypoint()).stdin(Stdio::null()).stdout(out).stderr(err).spawn().unwrap()
+        self.command(None, env, mounts, &self.entrypoint())
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .unwrap()
     }
 
     /// Files under the root filesystem whose path matches `pred` (symlinks not followed).
@@ -264,7 +274,8 @@ pub fn descendants(pid: u32) -> Vec<u32> {
         let Some(p) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
         let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else { continue };
         // pid (comm) state ppid ...: comm may hold spaces, so split after the last ')'.
-        let Some(ppid) = stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok())
+        let Some(ppid) =
+            stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok())
         else {
             continue;
         };

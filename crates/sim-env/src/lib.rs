@@ -54,6 +54,12 @@ pub const MAX_IMAGE_PIXELS: &str = "SIM_MAX_IMAGE_PIXELS";
 
 /// Directory of the shared ONNX models (default `../shared/models`).
 pub const MODELS_DIR: &str = "SIM_MODELS_DIR";
+/// Localization: the matcher of XFeat queries that name none (`mutual-nn`,
+/// `lighterglue`, `auto`: LighterGlue where mutual NN finds too few matches).
+pub const LOCALIZATION_XFEAT_MATCHER: &str = "SIM_LOCALIZATION_XFEAT_MATCHER";
+/// Localization: build a map's retrieval index when its anchors are created
+/// (`true`, default) instead of on its first query.
+pub const LOCALIZATION_WARM_MAPS: &str = "SIM_LOCALIZATION_WARM_MAPS";
 
 /// Segmentation: the backend used when a request names none.
 pub const SEGMENTATION_BACKEND: &str = "SIM_SEGMENTATION_BACKEND";

@@ -5,7 +5,8 @@
 //! * [`decode`] — JPEG/PNG bytes to grey/BGR `Mat` under a pixel budget.
 //! * [`FeatureExtractor`] with [`OrbExtractor`], [`SiftExtractor`] (RootSIFT) and
 //!   [`XFeatExtractor`] (ONNX Runtime).
-//! * [`matching`] — brute-force Hamming / L2 with Lowe ratio and mutual check.
+//! * [`matching`] — brute-force Hamming / L2 with Lowe ratio and mutual check;
+//!   [`lighterglue`] — the learned LighterGlue matcher for XFeat (ONNX Runtime).
 //! * [`blob`] — versioned binary encoding of an anchor's features (`bytea`).
 //! * [`vlad`] / [`retrieval`] — VLAD global descriptors over a site vocabulary,
 //!   a vocabulary-free hashed bag-of-words fallback, cosine ranking.
@@ -15,6 +16,7 @@
 pub mod blob;
 pub mod decode;
 pub mod error;
+pub mod lighterglue;
 pub mod matching;
 mod opencv_features;
 pub mod retrieval;
@@ -26,6 +28,7 @@ mod xfeat_post;
 pub use blob::{AnchorFeatures, DescriptorEncoding};
 pub use decode::{ColorMode, DEFAULT_MAX_PIXELS, ImageFormat, decode, probe};
 pub use error::{BlobError, DecodeError, FeatureError};
+pub use lighterglue::{GlueInput, LighterGlue};
 pub use matching::{HammingKernel, Match, MatchOptions, match_descriptors, match_descriptors_with};
 pub use opencv_features::{OrbConfig, OrbExtractor, SiftConfig, SiftExtractor, normalize_sift};
 pub use retrieval::{GlobalDescriptor, GlobalEncoder, HashedBow, Retrieval};

@@ -6,7 +6,9 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::{Point2, Unit, Vector3};
 use opencv::core::Mat;
-use sim_features::{FeatureExtractor, FeatureKind, Features, OrbExtractor, SiftExtractor, XFeatConfig, XFeatExtractor};
+use sim_features::{
+    FeatureExtractor, FeatureKind, Features, LighterGlue, OrbExtractor, SiftExtractor, XFeatConfig, XFeatExtractor,
+};
 use sim_geometry::camera::PinholeCamera;
 
 use crate::Error;
@@ -47,6 +49,10 @@ impl ModelPaths {
     fn xfeat_model(&self) -> PathBuf {
         self.models_dir.join("xfeat").join("xfeat.onnx")
     }
+
+    fn glue_model(&self) -> PathBuf {
+        self.models_dir.join("xfeat_lighterglue").join("xfeat_lighterglue.onnx")
+    }
 }
 
 /// The extractors of a process; cheap to share behind an `Arc`.
@@ -54,6 +60,7 @@ pub struct Extractors {
     orb: OrbExtractor,
     sift: SiftExtractor,
     xfeat: Mutex<Option<Arc<XFeatExtractor>>>,
+    glue: Mutex<Option<Arc<LighterGlue>>>,
     paths: ModelPaths,
 }
 
@@ -83,7 +90,13 @@ impl Extractor<'_> {
 
 impl Extractors {
     pub fn new(paths: ModelPaths) -> Self {
-        Self { orb: OrbExtractor::default(), sift: SiftExtractor::default(), xfeat: Mutex::new(None), paths }
+        Self {
+            orb: OrbExtractor::default(),
+            sift: SiftExtractor::default(),
+            xfeat: Mutex::new(None),
+            glue: Mutex::new(None),
+            paths,
+        }
     }
 
     /// The extractor of `ft` (loading XFeat on first use):
@@ -95,6 +108,29 @@ impl Extractors {
             FeatureType::Sift => Ok(Extractor::Borrowed(&self.sift)),
             FeatureType::XFeat => self.xfeat().map(Extractor::Shared),
         }
+    }
+
+    /// The LighterGlue matcher for XFeat (loaded on first use), or why it cannot be used.
+    pub fn glue(&self) -> Result<Arc<LighterGlue>, Error> {
+        let mut slot = self.glue.lock().map_err(|_| Error::Internal("glue lock poisoned".into()))?;
+        if let Some(g) = slot.as_ref() {
+            return Ok(g.clone());
+        }
+        let model = self.paths.glue_model();
+        if !model.is_file() {
+            return Err(Error::ModelMissing(model));
+        }
+        if let Some(p) = &self.paths.ort_dylib
+            && !p.is_file()
+        {
+            return Err(Error::RuntimeMissing(p.clone()));
+        }
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let g = LighterGlue::new(&model, self.paths.ort_dylib.as_deref(), threads)
+            .map_err(|e| Error::ModelLoad(e.to_string()))?;
+        let g = Arc::new(g);
+        *slot = Some(g.clone());
+        Ok(g)
     }
 
     fn xfeat(&self) -> Result<Arc<XFeatExtractor>, Error> {

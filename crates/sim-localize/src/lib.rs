@@ -6,6 +6,8 @@
 //! * [`retrieval`]: VLAD over a vocabulary trained on a map's own anchors (§5.2);
 //! * [`solve`]: single-shot (Eq. 4.4) and multi-shot (Eq. 5.2-5.3) localization
 //!   with adaptive anchor matching;
+//! * [`check`]: self-checks of a localized pose (the focal length the matches support);
+//! * [`hint`]: the position hint by visibility of the anchors' points;
 //! * [`align`]: the alignment of a device map (Eq. 4.3, implemented once in
 //!   [`sim_geometry::frames`]) and its recomputation after a loop closure (§4.3).
 //!
@@ -24,8 +26,10 @@
 
 pub mod align;
 pub mod anchor;
+pub mod check;
 mod error;
 pub mod extract;
+pub mod hint;
 pub mod image;
 pub mod retrieval;
 pub mod solve;
@@ -33,12 +37,16 @@ pub mod view;
 
 pub use align::{AnchorObservation, Placement, Recomputed, recompute};
 pub use anchor::{BuiltAnchor, MIN_ANCHOR_POINTS, PosedImage, RgbdView, select_keyframes};
+pub use check::FocalCheck;
 pub use error::Error;
 pub use extract::{Extractors, FeatureType, ModelPaths};
+pub use hint::{HintReport, PositionHint, visible_from};
 pub use image::{DepthEncoding, DepthImage, EncodedImage};
 pub use retrieval::{Indexes, Retriever};
 pub use sim_features::ImageFormat;
-pub use solve::{CandidateAnchor, Failure, QueryView, Solution, SolveOptions, solve, solve_with};
+pub use solve::{
+    CandidateAnchor, Failure, Matcher, QueryView, Solution, SolveOptions, solve, solve_matching, solve_with,
+};
 
 sim_geometry::frame!(
     /// The frame of a query's views (`rig_from_camera`): the query camera for

@@ -17,23 +17,30 @@
 use std::sync::Arc;
 
 use nalgebra::{Point3, Unit, Vector3};
-use sim_features::{AnchorFeatures, Features, GlobalDescriptor, MatchOptions, match_descriptors};
+use sim_features::{
+    AnchorFeatures, FeatureKind, Features, GlobalDescriptor, GlueInput, LighterGlue, MatchOptions, match_descriptors,
+};
 use sim_geometry::{CamRef, MapRef, Transform};
 use sim_pose::{Camera, Observation, PoseError, RansacOptions, estimate_pose};
 
+use crate::check::{self, FocalCheck, UNCHECKED_CONFIDENCE};
 use crate::retrieval::Retriever;
 use crate::{Error, Rig};
 
 /// Why a query was not localized.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Failure {
-    /// No anchor of the query's feature type (near the position hint).
+    /// No anchor of the query's feature type (that could be seen from near
+    /// the position hint: the message names the filter).
     NoCandidateAnchors,
     TooFewMatches,
     TooFewInliers,
     /// Inliers, but nearly collinear points.
     DegenerateGeometry,
     HighReprojectionError,
+    /// The correspondences support another focal length than the given one
+    /// (wrong intrinsics: the pose would be confidently wrong).
+    IntrinsicsMismatch,
 }
 
 /// An anchor as the solver needs it (decoded once, cached by name + version).
@@ -55,6 +62,8 @@ pub struct CandidateAnchor {
 #[derive(Debug, Clone)]
 pub struct QueryView {
     pub features: Features,
+    /// Image `(width, height)`, pixels (the learned matcher needs it).
+    pub image_size: (u32, u32),
     pub bearings: Vec<Unit<Vector3<f64>>>,
     /// Its `rig_from_camera` is `T_{c_qi}^{m_q}` for rigs, the face rotation
     /// for panoramas, identity for a single image.
@@ -64,9 +73,27 @@ pub struct QueryView {
 /// Default [`SolveOptions::confident_inliers`] (chosen on the TUM bench, BENCHMARKS.md).
 pub const CONFIDENT_INLIERS: usize = 150;
 
+/// How a query view is matched to an anchor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Matcher {
+    /// Brute-force nearest neighbours with ratio and mutual check.
+    #[default]
+    MutualNn,
+    /// LighterGlue (XFeat only; mutual NN for other features).
+    LighterGlue,
+    /// Mutual NN, and LighterGlue where it finds fewer than
+    /// [`GLUE_FALLBACK_MATCHES`] matches with an anchor (XFeat only).
+    Auto,
+}
+
+/// Below this many mutual-NN matches with an anchor, [`Matcher::Auto`] asks LighterGlue.
+pub const GLUE_FALLBACK_MATCHES: usize = 100;
+
 /// Acceptance thresholds.
 #[derive(Debug, Clone, Copy)]
 pub struct SolveOptions {
+    /// How views are matched to anchors.
+    pub matcher: Matcher,
     /// Most anchors matched per query view (top of the retrieval ranking).
     pub max_anchors: usize,
     /// Stop adding anchors once a localized pose has this many inliers
@@ -80,6 +107,9 @@ pub struct SolveOptions {
     pub min_inlier_ratio: f64,
     /// Largest RMS reprojection error over the inliers, pixels.
     pub max_rms_px: f64,
+    /// Check the given focal length against the correspondences
+    /// ([`crate::check`]); off for cubemap faces, whose focal length is exact.
+    pub check_intrinsics: bool,
 }
 
 impl SolveOptions {
@@ -95,6 +125,7 @@ impl SolveOptions {
 impl Default for SolveOptions {
     fn default() -> Self {
         Self {
+            matcher: Matcher::MutualNn,
             max_anchors: 3,
             confident_inliers: CONFIDENT_INLIERS,
             threshold_px: 2.0,
@@ -102,6 +133,7 @@ impl Default for SolveOptions {
             min_inliers: 20,
             min_inlier_ratio: 0.1,
             max_rms_px: 1.5,
+            check_intrinsics: true,
         }
     }
 }
@@ -123,6 +155,11 @@ pub struct Solution {
     pub rms_px: f64,
     /// Anchors matched (over all views), including those without inliers.
     pub anchors_matched: usize,
+    /// What the correspondences say about the focal length, when checked.
+    pub focal: Option<FocalCheck>,
+    /// 1 = every self-check passed; lower when one could not be made (a
+    /// scene too planar to check the focal length); 0 when not localized.
+    pub confidence: f64,
 }
 
 impl Solution {
@@ -136,7 +173,14 @@ impl Solution {
             inliers: 0,
             rms_px: 0.0,
             anchors_matched: 0,
+            focal: None,
+            confidence: 0.0,
         }
+    }
+
+    /// Not localized: no anchor is a candidate, for the reason in `message`.
+    pub fn no_candidates(message: String) -> Self {
+        Self::failed(Failure::NoCandidateAnchors, message, 0)
     }
 
     pub fn localized(&self) -> bool {
@@ -160,10 +204,22 @@ pub fn solve_with(
     retriever: &Retriever,
     opts: &SolveOptions,
 ) -> Result<Solution, Error> {
+    solve_matching(views, anchors, retriever, opts, None)
+}
+
+/// [`solve_with`] with the LighterGlue model `glue` for [`SolveOptions::matcher`]
+/// (without it, every view is matched by mutual NN).
+pub fn solve_matching(
+    views: &[QueryView],
+    anchors: &[Arc<CandidateAnchor>],
+    retriever: &Retriever,
+    opts: &SolveOptions,
+    glue: Option<&LighterGlue>,
+) -> Result<Solution, Error> {
     if anchors.is_empty() {
         return Ok(Solution::failed(
             Failure::NoCandidateAnchors,
-            "the map has no anchors of this feature type (near the position hint)".into(),
+            "the map has no anchors of this feature type".into(),
             0,
         ));
     }
@@ -188,7 +244,7 @@ pub fn solve_with(
     for r in 0..rounds {
         for (ci, v) in views.iter().enumerate() {
             if let Some(&ai) = ranked[ci].get(r) {
-                m.add(ci, v, ai, &anchors[ai]);
+                m.add(ci, v, ai, &anchors[ai], opts.matcher, glue);
             }
         }
         let last = r + 1 == rounds;
@@ -216,11 +272,49 @@ struct Matches {
 impl Matches {
     /// Matches view `ci` against anchor `ai`; an anchor with incompatible
     /// descriptors (another feature type) is skipped.
-    fn add(&mut self, ci: usize, v: &QueryView, ai: usize, a: &CandidateAnchor) {
-        let Ok(ms) = match_descriptors(&v.features.descriptors, &a.features.descriptors, &MatchOptions::default())
-        else {
-            return;
+    fn add(
+        &mut self,
+        ci: usize,
+        v: &QueryView,
+        ai: usize,
+        a: &CandidateAnchor,
+        how: Matcher,
+        glue: Option<&LighterGlue>,
+    ) {
+        let glued = || {
+            let glue =
+                glue.filter(|_| v.features.kind == FeatureKind::XFeat && a.features.kind == FeatureKind::XFeat)?;
+            let q = GlueInput {
+                keypoints: &v.features.keypoints,
+                descriptors: &v.features.descriptors,
+                size: v.image_size,
+            };
+            let t = GlueInput {
+                keypoints: &a.features.keypoints,
+                descriptors: &a.features.descriptors,
+                size: (a.features.image_width, a.features.image_height),
+            };
+            match glue.match_features(&q, &t) {
+                Ok(ms) => Some(ms),
+                Err(e) => {
+                    tracing::warn!(anchor = %a.name, error = %e, "LighterGlue failed; mutual NN instead");
+                    None
+                }
+            }
         };
+        let nn = || match_descriptors(&v.features.descriptors, &a.features.descriptors, &MatchOptions::default()).ok();
+        let ms = match how {
+            Matcher::MutualNn => nn(),
+            Matcher::LighterGlue => glued().or_else(nn),
+            Matcher::Auto => match nn() {
+                Some(ms) if ms.len() >= GLUE_FALLBACK_MATCHES => Some(ms),
+                few => match glued() {
+                    Some(g) if g.len() > few.as_ref().map_or(0, Vec::len) => Some(g),
+                    _ => few,
+                },
+            },
+        };
+        let Some(ms) = ms else { return };
         self.anchors_matched += 1;
         for m in ms {
             let p = a.features.points[m.train as usize];
@@ -278,7 +372,13 @@ fn solve_matches(
         per.iter().enumerate().filter(|(_, c)| **c > 0).map(|(i, c)| (anchors[i].clone(), *c)).collect();
     used.sort_by_key(|u| std::cmp::Reverse(u.1));
     let ratio = est.num_inliers as f64 / n as f64;
-    let (failure, message) = if est.num_inliers < opts.min_inliers || ratio < opts.min_inlier_ratio {
+    // The focal length is checked only for a pose that passes everything else.
+    let passes = est.num_inliers >= opts.min_inliers
+        && ratio >= opts.min_inlier_ratio
+        && !est.degenerate
+        && est.rms_error <= opts.max_rms_px;
+    let focal = (opts.check_intrinsics && passes).then(|| check::focal(&cameras, obs, &est, &ransac)).flatten();
+    let (failure, mut message) = if est.num_inliers < opts.min_inliers || ratio < opts.min_inlier_ratio {
         (
             Some(Failure::TooFewInliers),
             format!(
@@ -296,6 +396,20 @@ fn solve_matches(
             Some(Failure::HighReprojectionError),
             format!("inlier RMS {:.2} px exceeds {:.2} px", est.rms_error, opts.max_rms_px),
         )
+    } else if let Some(f) = focal.filter(|f| f.mismatch) {
+        (
+            Some(Failure::IntrinsicsMismatch),
+            format!(
+                "the matches support a focal length of {:.0} ± {:.1} px, the request gives fx = {:.0} px ({:+.0} %): \
+                 check the camera intrinsics ({} inliers, RMS {:.2} px with the given ones)",
+                f.estimated_px,
+                f.sd_px,
+                f.given_px,
+                100.0 * f.relative_error(),
+                est.num_inliers,
+                est.rms_error
+            ),
+        )
     } else {
         (
             None,
@@ -307,6 +421,23 @@ fn solve_matches(
             ),
         )
     };
+    let confidence = match (failure, focal) {
+        (Some(_), _) => 0.0,
+        (None, Some(f)) if f.observable => 1.0,
+        (None, _) => {
+            message.push_str(&match focal {
+                Some(f) => format!(
+                    "; the scene is too planar to check the focal length (fx {:.0} px ± {:.0} %): \
+                     the pose is only as right as the given intrinsics",
+                    f.given_px,
+                    100.0 * f.sd_px / f.estimated_px
+                ),
+                None if opts.check_intrinsics => "; the focal length could not be checked".into(),
+                None => String::new(),
+            });
+            if focal.is_some() || opts.check_intrinsics { UNCHECKED_CONFIDENCE } else { 1.0 }
+        }
+    };
     Ok(Solution {
         failure,
         message,
@@ -316,5 +447,7 @@ fn solve_matches(
         inliers: est.num_inliers,
         rms_px: est.rms_error,
         anchors_matched: m.anchors_matched,
+        focal,
+        confidence,
     })
 }

@@ -35,8 +35,10 @@ impl Engine {
         image::check_size(&image_field, &grey, camera)?;
         let f = ex.extract(&grey)?;
         let bearings = f.keypoints.iter().map(|kp| bearing(camera, kp.x, kp.y)).collect();
+        let (w, h) = image::mat_size(&grey);
         Ok(QueryView {
             features: f,
+            image_size: (w, h),
             bearings,
             camera: Camera::pinhole(*rig_from_camera.isometry(), camera.fx, camera.fy),
         })
@@ -75,6 +77,7 @@ impl Engine {
             );
             out.push(QueryView {
                 features: f,
+                image_size: (face_size, face_size),
                 bearings,
                 camera: Camera::pinhole(rig_from_camera, face.camera.fx, face.camera.fy),
             });

@@ -13,11 +13,13 @@
 //!
 //! Modules: [`p3p()`] (Lambda Twist), [`gp3p()`] (generalized P3P),
 //! [`ransac`] (generic LO-RANSAC) and [`estimate_pose`] on top of it,
-//! [`refine_pose`] (Levenberg–Marquardt on SE(3)), [`triangulate()`].
+//! [`refine_pose`] (Levenberg–Marquardt on SE(3)), [`estimate_focal`] (the focal
+//! length the correspondences imply, to catch wrong intrinsics), [`triangulate()`].
 
 pub mod camera;
 pub mod error;
 mod estimate;
+pub mod focal;
 pub mod gp3p;
 pub mod p3p;
 mod poly;
@@ -29,6 +31,7 @@ pub mod triangulate;
 pub use camera::{Camera, ErrorModel, Observation};
 pub use error::{Degeneracy, PoseError, TriangulationError};
 pub use estimate::{PoseEstimate, RansacOptions, estimate_pose};
+pub use focal::{FocalEstimate, FocalOptions, estimate_focal, estimate_focal_sweep};
 pub use gp3p::{gp3p, gp3p_into};
 pub use p3p::{p3p, p3p_into};
 pub use refine::{RefineOptions, RefineResult, RobustLoss, refine_pose};

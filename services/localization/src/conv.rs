@@ -1,6 +1,5 @@
 //! Conversions between the API messages and `sim_localize`'s types, both ways.
 
-use nalgebra::Point3;
 use sim_geometry::{CamQuery, MapQuery, NamedTransform, Transform};
 use sim_kit::convert::{self, ConvertError, camera_to_pb, rigid_to_pb};
 use sim_localize::{
@@ -42,13 +41,6 @@ pub(crate) fn typed<A, B>(t: &NamedTransform) -> Transform<A, B> {
     Transform::from_isometry(t.iso)
 }
 
-/// A query position hint, as the map store's ListAnchors takes it.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Hint {
-    pub position: Point3<f64>,
-    pub radius_m: f64,
-}
-
 /// The stored form of a built anchor.
 pub(crate) fn anchor_record(
     b: &BuiltAnchor,
@@ -80,6 +72,7 @@ fn failure_to_pb(f: Failure) -> pb::LocalizationFailure {
         Failure::TooFewInliers => pb::LocalizationFailure::TooFewInliers,
         Failure::DegenerateGeometry => pb::LocalizationFailure::DegenerateGeometry,
         Failure::HighReprojectionError => pb::LocalizationFailure::HighReprojectionError,
+        Failure::IntrinsicsMismatch => pb::LocalizationFailure::IntrinsicsMismatch,
     }
 }
 
@@ -95,6 +88,13 @@ pub(crate) fn response(sol: &Solution) -> pb::LocalizeResponse {
         match_count: sol.matches as i32,
         inlier_count: sol.inliers as i32,
         reprojection_rms_px: sol.rms_px,
+        intrinsics_check: sol.focal.map(|f| pb::IntrinsicsCheck {
+            given_focal_px: f.given_px,
+            estimated_focal_px: f.estimated_px,
+            estimated_focal_sd_px: if f.sd_px.is_finite() { f.sd_px } else { f64::MAX },
+            observable: f.observable,
+        }),
+        confidence: sol.confidence,
         ..Default::default()
     }
 }

@@ -65,9 +65,38 @@ pub struct Config {
     #[arg(long, env = env::MAX_IMAGE_PIXELS, default_value_t = 40_000_000)]
     pub max_image_pixels: u64,
 
-    /// Directory of the learned models (`xfeat/xfeat.onnx`).
+    /// Directory of the learned models (`xfeat/xfeat.onnx`,
+    /// `xfeat_lighterglue/xfeat_lighterglue.onnx`).
     #[arg(long, env = env::MODELS_DIR, default_value = "../shared/models")]
     pub models_dir: String,
+
+    /// Matcher of XFeat queries that name none: `auto` = mutual NN, and
+    /// LighterGlue for an anchor where mutual NN finds too few matches.
+    #[arg(long, env = env::LOCALIZATION_XFEAT_MATCHER, value_enum, default_value_t = XFeatMatcher::Auto)]
+    pub xfeat_matcher: XFeatMatcher,
+
+    /// Build a map's decoded-anchor cache and retrieval vocabulary when its
+    /// anchors are created, not on its first query (`false`: on first query).
+    #[arg(long, env = env::LOCALIZATION_WARM_MAPS, default_value_t = true, action = clap::ArgAction::Set)]
+    pub warm_maps: bool,
+}
+
+/// The configured matcher of XFeat queries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum XFeatMatcher {
+    MutualNn,
+    Lighterglue,
+    Auto,
+}
+
+impl XFeatMatcher {
+    fn matcher(self) -> sim_localize::Matcher {
+        match self {
+            XFeatMatcher::MutualNn => sim_localize::Matcher::MutualNn,
+            XFeatMatcher::Lighterglue => sim_localize::Matcher::LighterGlue,
+            XFeatMatcher::Auto => sim_localize::Matcher::Auto,
+        }
+    }
 }
 
 impl Default for Config {
@@ -84,7 +113,9 @@ pub fn build(config: &Config, verifier: Verifier) -> SimServer {
     let max = config.server.max_message_bytes;
     let store = store::MapStore::new(MapStoreClient::connect_lazy(&config.map_store_url, secret.clone(), max));
     let sessions = sessions::Sessions::new(&config.session_url, secret);
-    let svc = service::Localization::new(verifier, max, Arc::new(engine), Arc::new(store), sessions);
+    let svc = service::Localization::new(verifier, max, Arc::new(engine), Arc::new(store), sessions)
+        .with_xfeat_matcher(config.xfeat_matcher.matcher())
+        .with_warm_maps(config.warm_maps);
     SimServer::new("localization", config.server.serve_options())
         .add_service(LocalizationServiceServer::new(svc).max_decoding_message_size(max))
 }

@@ -12,7 +12,8 @@ use sim_kit::names::{InSite, MapName};
 use sim_kit::principal::Verifier;
 use sim_kit::service_error::ServiceError;
 use sim_localize::{
-    CandidateAnchor, Engine, FeatureType, Indexes, QueryView, Rig, Solution, SolveOptions, select_keyframes, solve_with,
+    CandidateAnchor, Engine, FeatureType, Indexes, Matcher, QueryView, Rig, Solution, SolveOptions, select_keyframes,
+    solve_matching,
 };
 use sim_proto::v1 as pb;
 use sim_proto::v1::localization_service_server::LocalizationService;
@@ -33,6 +34,10 @@ pub(crate) struct Localization {
     store: Arc<MapStore>,
     indexes: Arc<Indexes>,
     sessions: Sessions,
+    /// Matcher of XFeat queries that name none.
+    xfeat_matcher: Matcher,
+    /// Build a map's index when anchors are created ([`Localization::warm`]).
+    warm_maps: bool,
 }
 
 /// Runs CPU-heavy vision work off the async runtime.
@@ -64,7 +69,38 @@ impl Localization {
         store: Arc<MapStore>,
         sessions: Sessions,
     ) -> Self {
-        Self { verifier, max_bytes, engine, store, indexes: Arc::default(), sessions }
+        Self { verifier, max_bytes, engine, store, indexes: Arc::default(), sessions, xfeat_matcher: Matcher::Auto, warm_maps: true }
+    }
+
+    pub fn with_xfeat_matcher(self, xfeat_matcher: Matcher) -> Self {
+        Self { xfeat_matcher, ..self }
+    }
+
+    pub fn with_warm_maps(self, warm_maps: bool) -> Self {
+        Self { warm_maps, ..self }
+    }
+
+    /// Builds in the background what the first query of `map` would build
+    /// (issue 16, no cold start): the decoded anchors and the retrieval
+    /// vocabulary with the anchors' VLADs. Called after anchors are created.
+    fn warm(&self, p: &Principal, map: &MapName, ft: FeatureType) {
+        if !self.warm_maps {
+            return;
+        }
+        let (store, indexes, p, map) = (self.store.clone(), self.indexes.clone(), p.clone(), map.clone());
+        tokio::spawn(async move {
+            let t = Instant::now();
+            let anchors = match store.candidates(&p, &map, ft).await {
+                Ok(a) => a,
+                Err(e) => {
+                    tracing::debug!(map = %map, error = %e, "warm-up skipped");
+                    return;
+                }
+            };
+            let (n, map_s) = (anchors.len(), map.to_string());
+            let r = tokio::task::spawn_blocking(move || indexes.retriever(&map_s, ft, &anchors).map(|_| ())).await;
+            tracing::debug!(map = %map, anchors = n, ms = ms(t), ok = matches!(r, Ok(Ok(()))), "map warmed up");
+        });
     }
 
     /// Retrieval among `anchors` (the map's VLAD vocabulary, trained on first
@@ -78,12 +114,22 @@ impl Localization {
         opts: SolveOptions,
         (t_views, t_list): (f64, f64),
     ) -> Result<Solution, Error> {
-        let (indexes, map_s) = (self.indexes.clone(), map.to_string());
+        let (indexes, map_s, engine) = (self.indexes.clone(), map.to_string(), self.engine.clone());
         let (sol, t_index, t_solve) = blocking(move || {
             let t = Instant::now();
             let r = indexes.retriever(&map_s, ft, &anchors)?;
             let t_index = ms(t);
-            let sol = solve_with(&views, &anchors, &r, &opts)?;
+            let glue = match opts.matcher {
+                Matcher::MutualNn => None,
+                // Asked for by name: a missing model is the caller's answer.
+                Matcher::LighterGlue => Some(engine.extractors.glue()?),
+                Matcher::Auto => engine
+                    .extractors
+                    .glue()
+                    .inspect_err(|e| tracing::warn!(error = %e, "LighterGlue unavailable; mutual NN only"))
+                    .ok(),
+            };
+            let sol = solve_matching(&views, &anchors, &r, &opts, glue.as_deref())?;
             Ok((sol, t_index, ms(t) - t_index))
         })
         .await?;
@@ -106,6 +152,12 @@ impl Localization {
     async fn localize_pinhole(&self, p: &Principal, r: validate::Localize) -> Result<pb::LocalizeResponse, Error> {
         let t0 = Instant::now();
         let (engine, ft, rig, images) = (self.engine.clone(), r.ft, r.rig, r.images);
+        let matcher = match (r.matcher, ft) {
+            (Some(m), _) => m,
+            (None, FeatureType::XFeat) => self.xfeat_matcher,
+            (None, _) => Matcher::MutualNn,
+        };
+        let opts = SolveOptions { matcher, ..r.opts };
         let (views, images) = blocking(move || {
             let views = images
                 .iter()
@@ -119,8 +171,20 @@ impl Localization {
         })
         .await?;
         let (t_views, t) = (ms(t0), Instant::now());
-        let anchors = self.store.candidates(p, &r.map, ft, r.hint.as_ref()).await?;
-        let sol = self.solve(&r.map, ft, views, anchors, r.opts, (t_views, ms(t))).await?;
+        let mut anchors = self.store.candidates(p, &r.map, ft).await?;
+        let mut unseen = None;
+        if let Some(h) = &r.hint {
+            let (kept, report) = sim_localize::visible_from(anchors, h);
+            tracing::debug!(?report, kept = kept.len(), "position hint");
+            if kept.is_empty() && report.anchors > 0 {
+                unseen = Some(Solution::no_candidates(report.message(h)));
+            }
+            anchors = kept;
+        }
+        let sol = match unseen {
+            Some(s) => s,
+            None => self.solve(&r.map, ft, views, anchors, opts, (t_views, ms(t))).await?,
+        };
         let first = &images[0];
         let query = Query {
             map: &r.map,
@@ -178,7 +242,9 @@ impl LocalizationService for Localization {
         })
         .await?;
         let rec = conv::anchor_record(&built, ft, &r.pose, &r.camera);
-        Ok(Response::new(self.store.create_anchor(&p, &r.parent, rec, r.anchor_id, r.request_id).await?))
+        let anchor = self.store.create_anchor(&p, &r.parent, rec, r.anchor_id, r.request_id).await?;
+        self.warm(&p, &r.parent, ft);
+        Ok(Response::new(anchor))
     }
 
     #[tracing::instrument(name = "localization.anchor.batch_create", skip_all)]
@@ -214,6 +280,7 @@ impl LocalizationService for Localization {
         if out.anchors.is_empty() {
             return Err(Error::NoAnchors(skipped.join("; ")).into());
         }
+        self.warm(&p, &r.parent, r.ft);
         Ok(Response::new(out))
     }
 
@@ -246,8 +313,10 @@ impl LocalizationService for Localization {
         p.require_site(r.map.site())?;
         let (engine, ft, img, faces, size) = (self.engine.clone(), r.ft, r.image, r.faces, r.face_size);
         let (views, pano) = blocking(move || Ok(engine.panorama_views(ft, "image", &img, faces, size)?)).await?;
-        let anchors = self.store.candidates(&p, &r.map, ft, None).await?;
-        let sol = self.solve(&r.map, ft, views, anchors, SolveOptions::multi_view(), (f64::NAN, f64::NAN)).await?;
+        let anchors = self.store.candidates(&p, &r.map, ft).await?;
+        // Cubemap faces have an exact focal length: nothing to check.
+        let opts = SolveOptions { check_intrinsics: false, ..SolveOptions::multi_view() };
+        let sol = self.solve(&r.map, ft, views, anchors, opts, (f64::NAN, f64::NAN)).await?;
         let query = Query {
             map: &r.map,
             device_id: &r.device_id,

@@ -7,13 +7,12 @@ use std::sync::{Arc, Mutex};
 
 use sim_client::{ClientError, MapStoreClient, list_all};
 use sim_kit::Principal;
-use sim_kit::convert::point3_to_pb;
 use sim_kit::names::{AnchorName, MapName, SiteName};
 use sim_localize::{CandidateAnchor, FeatureType};
 use sim_proto::v1 as pb;
 
 use crate::Error;
-use crate::conv::{self, Hint, feature_type_to_pb};
+use crate::conv::{self, feature_type_to_pb};
 
 /// Most decoded anchors kept in memory (the cache is cleared when full).
 const CACHE_LIMIT: usize = 20_000;
@@ -82,23 +81,22 @@ impl MapStore {
         Ok(c.grpc().get_anchor(c.request(p, req)).await.map_err(Error::map_store)?.into_inner())
     }
 
-    /// The anchors of `map` with feature type `ft` (near `hint` when given),
-    /// listed BASIC and fetched FULL only on cache misses.
+    /// The anchors of `map` with feature type `ft`, listed BASIC and fetched
+    /// FULL only on cache misses (a position hint filters them afterwards, by
+    /// what their points show: `sim_localize::visible_from`).
     pub async fn candidates(
         &self,
         p: &Principal,
         map: &MapName,
         ft: FeatureType,
-        hint: Option<&Hint>,
     ) -> Result<Vec<Arc<CandidateAnchor>>, Error> {
         let c = self.client()?;
         let list = pb::ListAnchorsRequest {
             parent: map.to_string(),
             page_size: PAGE_SIZE,
             view: pb::AnchorView::Basic as i32,
-            near: hint.map(|h| point3_to_pb(&h.position)),
-            radius_m: hint.map_or(0.0, |h| h.radius_m),
             page_token: String::new(),
+            ..Default::default()
         };
         let listed = list_all(MAX_PAGES, |page_token| {
             let (mut grpc, req) = (c.grpc(), c.request(p, pb::ListAnchorsRequest { page_token, ..list.clone() }));

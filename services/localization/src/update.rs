@@ -6,6 +6,15 @@
 //! as a new alignment with a derived id `{base}-lc{n}` (`n` = revision, the
 //! original alignment keeps its id and stays readable); only the newest
 //! revision of each base id is recomputed again on the next loop closure.
+//!
+//! A batch is all or nothing as far as the map store's API allows: every
+//! anchor is read (NOT_FOUND before anything is written), every alignment is
+//! recomputed in memory, and only then are the anchors written, each with the
+//! version just read (a concurrent change is ABORTED), then the alignments.
+//! If a write fails, the anchors already moved are put back to their old
+//! poses before the error is returned. Duplicate anchors are refused by
+//! validation. (One database transaction would need a batch RPC in the map
+//! store, which it does not have.)
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -44,14 +53,66 @@ pub(crate) async fn update_reference_poses(
     p: &Principal,
     r: &UpdateReferencePoses,
 ) -> Result<pb::UpdateReferencePosesResponse, Error> {
-    let site = r.map.site_name();
-    let mut out = pb::UpdateReferencePosesResponse::default();
+    // 1. Read everything, write nothing: every anchor must exist.
+    let mut before = Vec::with_capacity(r.updates.len());
     let mut poses: HashMap<String, Transform<MapRef, CamRef>> = HashMap::new();
     for (anchor, pose) in &r.updates {
-        let a = pb::Anchor { name: anchor.to_string(), reference_pose: Some(named_to_pb(pose)), ..Default::default() };
-        out.anchors.push(store.update_anchor(p, a, &["reference_pose"]).await?);
+        before.push(store.get_anchor(p, &anchor.to_string(), false).await?);
         poses.insert(anchor.to_string(), typed(pose));
     }
+    let creates = recomputed(store, p, r, &mut poses).await?;
+    // 2. Write: anchors (version-checked), then the recomputed alignments.
+    let mut out = pb::UpdateReferencePosesResponse::default();
+    let written = async {
+        for ((anchor, pose), old) in r.updates.iter().zip(&before) {
+            let a = pb::Anchor {
+                name: anchor.to_string(),
+                reference_pose: Some(named_to_pb(pose)),
+                version: old.version,
+                ..Default::default()
+            };
+            out.anchors.push(store.update_anchor(p, a, &["reference_pose"]).await?);
+        }
+        for req in creates {
+            out.recomputed_alignments.push(store.create_alignment(p, req).await?);
+        }
+        Ok::<_, Error>(())
+    }
+    .await;
+    if let Err(e) = written {
+        roll_back(store, p, &before, &out.anchors).await;
+        return Err(e);
+    }
+    Ok(out)
+}
+
+/// Puts the anchors already moved (`moved`, in batch order) back to their
+/// poses in `before`; failures are logged (the original error is what the
+/// caller gets).
+async fn roll_back(store: &MapStore, p: &Principal, before: &[pb::Anchor], moved: &[pb::Anchor]) {
+    for (old, now) in before.iter().zip(moved) {
+        let a = pb::Anchor {
+            name: old.name.clone(),
+            reference_pose: old.reference_pose.clone(),
+            version: now.version,
+            ..Default::default()
+        };
+        if let Err(e) = store.update_anchor(p, a, &["reference_pose"]).await {
+            tracing::error!(anchor = %old.name, error = %e, "loop closure roll-back failed");
+        }
+    }
+}
+
+/// The CreateAlignment requests of every alignment that used an updated
+/// anchor (its newest revision), recomputed with the new poses; `poses`
+/// gains the stored poses of the other anchors those alignments used.
+async fn recomputed(
+    store: &MapStore,
+    p: &Principal,
+    r: &UpdateReferencePoses,
+    poses: &mut HashMap<String, Transform<MapRef, CamRef>>,
+) -> Result<Vec<pb::CreateAlignmentRequest>, Error> {
+    let site = r.map.site_name();
     // Newest revision of every alignment that used an updated anchor.
     let mut latest: BTreeMap<String, (u32, pb::Alignment)> = BTreeMap::new();
     for (anchor, _) in &r.updates {
@@ -63,6 +124,7 @@ pub(crate) async fn update_reference_poses(
             }
         }
     }
+    let mut out = Vec::with_capacity(latest.len());
     for (base, (rev, a)) in latest {
         // Poses of the other anchors an alignment used, as stored now.
         for o in &a.observations {
@@ -77,14 +139,14 @@ pub(crate) async fn update_reference_poses(
                 }
             }
         }
-        let Some(rc) = stored_alignment(&a)?.and_then(|(local, obs)| recompute(&local, &obs, &poses)) else {
+        let Some(rc) = stored_alignment(&a)?.and_then(|(local, obs)| recompute(&local, &obs, poses)) else {
             tracing::warn!(alignment = %a.name, "alignment has no local pose or no known anchor; not recomputed");
             continue;
         };
         let old = convert::rigid("alignment.transform", a.transform.as_ref())?;
         let id = next_id(&base, rev);
         tracing::debug!(alignment = %a.name, anchor = %rc.anchor, new_id = %id, "alignment recomputed");
-        let req = pb::CreateAlignmentRequest {
+        out.push(pb::CreateAlignmentRequest {
             parent: site.to_string(),
             alignment: Some(pb::Alignment {
                 map: a.map.clone(),
@@ -98,8 +160,7 @@ pub(crate) async fn update_reference_poses(
             }),
             request_id: format!("loop-closure-{id}"),
             alignment_id: id,
-        };
-        out.recomputed_alignments.push(store.create_alignment(p, req).await?);
+        });
     }
     Ok(out)
 }

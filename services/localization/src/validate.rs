@@ -4,11 +4,14 @@
 use sim_geometry::{NamedTransform, PinholeCamera};
 use sim_kit::convert::{self, ConvertError};
 use sim_kit::names::{self, AnchorName, MapName};
-use sim_localize::{DepthEncoding, DepthImage, EncodedImage, FeatureType, PosedImage, RgbdView, SolveOptions};
+use sim_localize::hint::DEFAULT_REACH_M;
+use sim_localize::{
+    DepthEncoding, DepthImage, EncodedImage, FeatureType, Matcher, PosedImage, PositionHint, RgbdView, SolveOptions,
+};
 use sim_proto::v1 as pb;
 
 use crate::Error;
-use crate::conv::{self, Hint, feature_type, typed};
+use crate::conv::{self, feature_type, typed};
 
 /// Largest `max_anchors` honoured.
 const MAX_ANCHORS: usize = 10;
@@ -61,7 +64,9 @@ pub(crate) struct Localize {
     pub images: Vec<QueryImage>,
     pub rig: bool,
     pub opts: SolveOptions,
-    pub hint: Option<Hint>,
+    pub hint: Option<PositionHint>,
+    /// The requested matcher; `None`: the configured default of the feature type.
+    pub matcher: Option<Matcher>,
 }
 
 pub(crate) struct LocalizePanorama {
@@ -207,18 +212,36 @@ pub(crate) fn localize(r: pb::LocalizeRequest, max_bytes: usize) -> Result<Local
         return invalid("max_anchors: must not be negative");
     }
     let max_anchors = if r.max_anchors == 0 { 3 } else { (r.max_anchors as usize).min(MAX_ANCHORS) };
+    let matcher = matcher(r.matcher, ft)?;
     let opts = SolveOptions { max_anchors, ..Default::default() };
     let hint = hint(r.position_hint.as_ref())?;
-    Ok(Localize { map, ft, device_id: r.device_id, images: vec![query], rig: false, opts, hint })
+    Ok(Localize { map, ft, device_id: r.device_id, images: vec![query], rig: false, opts, hint, matcher })
 }
 
-fn hint(h: Option<&pb::PositionHint>) -> Result<Option<Hint>, Error> {
+/// The requested matcher (`None`: the configured default); LighterGlue only for XFeat.
+fn matcher(v: i32, ft: FeatureType) -> Result<Option<Matcher>, Error> {
+    let m = match convert::enum_value::<pb::Matcher>("matcher", v, true)? {
+        pb::Matcher::Unspecified => return Ok(None),
+        pb::Matcher::MutualNn => Matcher::MutualNn,
+        pb::Matcher::Lighterglue => Matcher::LighterGlue,
+        pb::Matcher::Auto => Matcher::Auto,
+    };
+    if m != Matcher::MutualNn && ft != FeatureType::XFeat {
+        return invalid(format!(
+            "matcher: {} matches XFeat features only (feature_type XFEAT)",
+            pb::Matcher::try_from(v).map_or("", |m| m.as_str_name())
+        ));
+    }
+    Ok(Some(m))
+}
+
+fn hint(h: Option<&pb::PositionHint>) -> Result<Option<PositionHint>, Error> {
     let Some(h) = h else { return Ok(None) };
     let position = convert::point3("position_hint.position", h.position.as_ref())?;
     if !(h.radius_m.is_finite() && h.radius_m > 0.0) {
         return invalid("position_hint.radius_m: must be positive");
     }
-    Ok(Some(Hint { position, radius_m: h.radius_m }))
+    Ok(Some(PositionHint { position, radius_m: h.radius_m, reach_m: DEFAULT_REACH_M }))
 }
 
 pub(crate) fn localize_rig(r: pb::LocalizeRigRequest, max_bytes: usize) -> Result<Localize, Error> {
@@ -242,7 +265,7 @@ pub(crate) fn localize_rig(r: pb::LocalizeRigRequest, max_bytes: usize) -> Resul
     }
     // Every camera matches all its top anchors (no early stop).
     let opts = SolveOptions::multi_view();
-    Ok(Localize { map, ft, device_id: r.device_id, images, rig: true, opts, hint })
+    Ok(Localize { map, ft, device_id: r.device_id, images, rig: true, opts, hint, matcher: None })
 }
 
 pub(crate) fn localize_panorama(r: pb::LocalizePanoramaRequest, max_bytes: usize) -> Result<LocalizePanorama, Error> {
@@ -277,11 +300,15 @@ pub(crate) fn update_reference_poses(r: pb::UpdateReferencePosesRequest) -> Resu
     if r.updates.is_empty() {
         return invalid("updates: at least one anchor pose update is required");
     }
-    let mut updates = Vec::with_capacity(r.updates.len());
+    let mut updates: Vec<(AnchorName, NamedTransform)> = Vec::with_capacity(r.updates.len());
     for (i, u) in r.updates.iter().enumerate() {
         let anchor = AnchorName::parse("updates.anchor", &u.anchor)?;
         if anchor.map_name() != map {
             return invalid(format!("updates[{i}].anchor: {} is not in map {}", u.anchor, r.map));
+        }
+        // One pose per anchor: a batch is applied as a whole, never twice.
+        if let Some(j) = updates.iter().position(|(a, _)| *a == anchor) {
+            return invalid(format!("updates[{i}].anchor: {} is already updated by updates[{j}]", u.anchor));
         }
         updates.push((anchor, convert::rigid(&format!("updates[{i}].reference_pose"), u.reference_pose.as_ref())?));
     }

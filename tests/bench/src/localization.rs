@@ -23,8 +23,12 @@ use tonic::transport::Channel;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// TUM-style dataset: camera.txt, groundtruth.txt, rgb/<stamp>.png [, depth/<stamp>.png].
+    #[arg(long, required_unless_present = "focal_error")]
+    pub dataset: Option<PathBuf>,
+    /// Instead of a dataset: rendered bridge queries sent with the focal
+    /// length off by 0.5x .. 2x (`localization_focal`).
     #[arg(long)]
-    pub dataset: PathBuf,
+    pub focal_error: bool,
     /// Feature type: orb, sift or xfeat.
     #[arg(long, default_value = "orb")]
     pub features: String,
@@ -42,7 +46,7 @@ pub struct Args {
 
 const TOKEN: &str = "bench-bootstrap-token";
 
-fn authed<T>(msg: T) -> Request<T> {
+pub(crate) fn authed<T>(msg: T) -> Request<T> {
     let mut r = Request::new(msg);
     if let Ok(v) = MetadataValue::try_from(format!("Bearer {TOKEN}")) {
         r.metadata_mut().insert("authorization", v);
@@ -50,11 +54,11 @@ fn authed<T>(msg: T) -> Request<T> {
     r
 }
 
-fn png(data: Vec<u8>) -> Option<pb::EncodedImage> {
+pub(crate) fn png(data: Vec<u8>) -> Option<pb::EncodedImage> {
     Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data })
 }
 
-fn rigid(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTransform> {
+pub(crate) fn rigid(from: &str, to: &str, iso: &Isometry3<f64>) -> Option<pb::RigidTransform> {
     Some(sim_kit::convert::rigid_to_pb(from, to, iso))
 }
 
@@ -83,7 +87,7 @@ fn process_cpu_ms() -> f64 {
         * 1e-6
 }
 
-fn pct(v: &mut [f64], q: f64) -> f64 {
+pub(crate) fn pct(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -91,51 +95,77 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
+/// The whole stack in process on a fresh database, with site `bench` and map `bench/{map_id}`.
+pub(crate) struct BenchStack {
+    stack: sim::Stack,
+    objects: PathBuf,
+    pub loc: LocalizationServiceClient<Channel>,
+    pub map: String,
+}
+
+impl BenchStack {
+    pub async fn start(map_id: &str) -> anyhow::Result<Self> {
+        let objects = std::env::temp_dir().join(format!("sim-bench-objects-{}", uuid::Uuid::new_v4().simple()));
+        let db = fresh_database().await?;
+        let argv =
+            ["sim", "--listen", "127.0.0.1:0", "--database-url", &db, "--bootstrap-token", TOKEN, "--log", "warn"];
+        let mut config =
+            sim::Config::parse_from(argv.iter().copied().chain(["--object-store", &objects.display().to_string()]));
+        config.server.max_message_bytes = config.server.max_message_bytes.max(64 << 20);
+        let stack = sim::Stack::start(&config).await?;
+        let ch = Channel::from_shared(format!("http://{}", stack.gateway_addr))?.connect().await?;
+        let mut ms = MapStoreServiceClient::new(ch.clone());
+        let loc =
+            LocalizationServiceClient::new(ch).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
+        ms.create_site(authed(pb::CreateSiteRequest {
+            site: Some(pb::Site { display_name: "bench".into(), ..Default::default() }),
+            site_id: "bench".into(),
+            request_id: String::new(),
+        }))
+        .await?;
+        let map = pb::Map {
+            display_name: map_id.into(),
+            kind: pb::MapKind::PointCloud as i32,
+            frame: "m_r".into(),
+            ..Default::default()
+        };
+        let map = ms
+            .create_map(authed(pb::CreateMapRequest {
+                parent: "sites/bench".into(),
+                map: Some(map),
+                map_id: map_id.into(),
+                request_id: String::new(),
+            }))
+            .await?
+            .into_inner()
+            .name;
+        Ok(Self { stack, objects, loc, map })
+    }
+
+    pub async fn stop(self) {
+        self.stack.stop().await;
+        let _ = std::fs::remove_dir_all(&self.objects);
+    }
+}
+
 pub async fn run(args: Args) -> anyhow::Result<()> {
+    if args.focal_error {
+        return crate::localization_focal::run().await;
+    }
+    let Some(dataset) = &args.dataset else { bail!("--dataset or --focal-error") };
     let ft = match args.features.as_str() {
         "orb" => pb::FeatureType::Orb,
         "sift" => pb::FeatureType::Sift,
         "xfeat" => pb::FeatureType::Xfeat,
         other => bail!("--features: orb, sift or xfeat, got {other:?}"),
     };
-    let ds = sim_data::tum::load(&args.dataset)?;
+    let ds = sim_data::tum::load(dataset)?;
     let camera = sim_kit::convert::camera_to_pb(&ds.camera);
     if let Some(f) = &args.log {
         sim_kit::telemetry::init(sim_kit::telemetry::LogFormat::Human, f);
     }
-    let objects = std::env::temp_dir().join(format!("sim-bench-objects-{}", uuid::Uuid::new_v4().simple()));
-    let db = fresh_database().await?;
-    let argv = ["sim", "--listen", "127.0.0.1:0", "--database-url", &db, "--bootstrap-token", TOKEN, "--log", "warn"];
-    let mut config =
-        sim::Config::parse_from(argv.iter().copied().chain(["--object-store", &objects.display().to_string()]));
-    config.server.max_message_bytes = config.server.max_message_bytes.max(64 << 20);
-    let stack = sim::Stack::start(&config).await?;
-    let ch = Channel::from_shared(format!("http://{}", stack.gateway_addr))?.connect().await?;
-    let mut ms = MapStoreServiceClient::new(ch.clone());
-    let mut loc =
-        LocalizationServiceClient::new(ch).max_decoding_message_size(64 << 20).max_encoding_message_size(64 << 20);
-    ms.create_site(authed(pb::CreateSiteRequest {
-        site: Some(pb::Site { display_name: "bench".into(), ..Default::default() }),
-        site_id: "bench".into(),
-        request_id: String::new(),
-    }))
-    .await?;
-    let map = pb::Map {
-        display_name: "tum".into(),
-        kind: pb::MapKind::PointCloud as i32,
-        frame: "m_r".into(),
-        ..Default::default()
-    };
-    let map = ms
-        .create_map(authed(pb::CreateMapRequest {
-            parent: "sites/bench".into(),
-            map: Some(map),
-            map_id: "tum".into(),
-            request_id: String::new(),
-        }))
-        .await?
-        .into_inner()
-        .name;
+    let b = BenchStack::start("tum").await?;
+    let (mut loc, map) = (b.loc.clone(), b.map.clone());
 
     let rgb = |i: usize| std::fs::read(&ds.frames[i].rgb);
     let refs: Vec<usize> = (0..ds.frames.len()).step_by(2).collect();
@@ -181,6 +211,10 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     println!("{anchors} anchors in {:.1} s", t0.elapsed().as_secs_f64());
+    // Mapping and the first query are apart in the field: give background
+    // work after the last anchor (SIM_LOCALIZATION_WARM_MAPS) time to finish,
+    // so `first_query_ms` measures what the first query itself builds.
+    tokio::time::sleep(std::time::Duration::from_secs(2)).await;
 
     let (mut te, mut re, mut ms_q, mut cpu_q) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut queries, mut localized, mut good) = (0usize, 0usize, 0usize);
@@ -225,8 +259,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
             );
         }
     }
-    stack.stop().await;
-    let _ = std::fs::remove_dir_all(&objects);
+    b.stop().await;
     let out = serde_json::json!({
         "features": args.features,
         "anchors": anchors,
@@ -236,6 +269,7 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
         "median_cm": pct(&mut te, 0.5),
         "median_deg": pct(&mut re, 0.5),
         "recall_5cm_5deg": good as f64 / queries.max(1) as f64,
+        "first_query_ms": ms_q.first().copied().unwrap_or(f64::NAN),
         "median_query_ms": pct(&mut ms_q.clone(), 0.5),
         "p95_query_ms": pct(&mut ms_q, 0.95),
         "median_query_cpu_ms": pct(&mut cpu_q.clone(), 0.5),

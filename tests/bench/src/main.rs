@@ -3,11 +3,13 @@
 //!
 //! ```text
 //! sim-bench localization --dataset DIR [--features orb|sift|xfeat]
+//! sim-bench localization --focal-error
 //! sim-bench segmentation --dataset DIR [--backend NAME]
 //! sim-bench session --participants N --sessions S --hz H --seconds T
 //! ```
 
 mod localization;
+mod localization_focal;
 mod segmentation;
 mod session;
 

@@ -215,7 +215,7 @@ async fn position_hint_restricts_the_candidate_anchors() {
     // looks like the near one (perceptual aliasing): alone it "localizes" the
     // query 10 m off with a clean fit (~170 inliers, RMS ~1 px). Telling such
     // places apart is what the rough position hint is for.
-    let far = create_rgbd(&mut s, "far", rgbd_view(&cam, &poses[36], 36)).await.unwrap();
+    let _far = create_rgbd(&mut s, "far", rgbd_view(&cam, &poses[36], 36)).await.unwrap();
     let q = render(&cam, &poses[1], 0.0, 9);
     let hint = |p: &Isometry3<f64>, r: f64| {
         let t = p.translation.vector;
@@ -230,19 +230,24 @@ async fn position_hint_restricts_the_candidate_anchors() {
     let r = ask(None).await;
     println!("no hint: {} {:?}", r.message, r.anchors_used);
     assert!(localized(&r), "{}", r.message);
-    // Near the query: only the near anchor is a candidate (PostGIS radius filter).
+    // Near the query: only the near anchor is a candidate (the far one shows
+    // surfaces that face away from the hint).
     let r = ask(hint(&poses[1], 2.0)).await;
     println!("hint at the query: {} {:?}", r.message, r.anchors_used);
     assert!(localized(&r), "{}", r.message);
     assert_eq!(r.anchors_used, vec![near.name.clone()]);
     let (dt, _) = cm(&rigid("q", r.query_pose.as_ref()).unwrap().iso, &poses[1]);
     assert!(dt < 2.0, "{dt} cm");
-    // Near the far anchor: the near anchor is filtered out and never used
-    // (the aliased answer then comes from the far anchor alone).
+    // Near the far anchor: the hint keeps anchors by what their points show
+    // (issue 16), and the near anchor also shows the far abutment, which is
+    // in view from there; so both stay candidates and retrieval picks the
+    // right one (the far anchor alone would give the aliased answer 10 m off).
     let r = ask(hint(&poses[36], 2.0)).await;
     let off = r.query_pose.as_ref().map(|p| cm(&rigid("q", Some(p)).unwrap().iso, &poses[1]).0);
     println!("hint at the far anchor: {} {:?}, {off:?} cm from the truth", r.message, r.anchors_used);
-    assert_eq!(r.anchors_used, vec![far.name.clone()]);
+    assert!(localized(&r), "{}", r.message);
+    assert_eq!(r.anchors_used, vec![near.name.clone()]);
+    assert!(off.unwrap() < 2.0, "{off:?}");
     // Nowhere near any anchor: no candidates at all.
     let away = Isometry3::translation(100.0, 100.0, 0.0);
     let r = ask(hint(&away, 5.0)).await;
