@@ -4,6 +4,8 @@
 #![allow(clippy::unwrap_used, missing_debug_implementations)]
 
 pub mod images;
+pub mod internal;
+pub mod raw;
 pub mod session;
 
 use clap::Parser;

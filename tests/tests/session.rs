@@ -368,14 +368,17 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
         .await
         .unwrap()
         .into_inner();
-    let mut sessions = SessionServiceClient::new(sb.channel.clone());
+    // Site changes come from localization (an internal call); through the
+    // gateway no token may send one.
+    let mut sessions =
+        sim_tests::internal::sessions_as_localization(&sb, sim_tests::internal::principal(Role::Inspector, &[SITE]))
+            .await;
     let notify = |panoramas: Vec<String>, superseded: Vec<pb::AlignmentSuperseded>| pb::NotifySiteChangeRequest {
         site: format!("sites/{SITE}"),
         panoramas,
         superseded_alignments: superseded,
     };
-    let resp =
-        sessions.notify_site_change(authed(&w.mr, notify(vec![pano.name.clone()], vec![]))).await.unwrap().into_inner();
+    let resp = sessions.notify_site_change(notify(vec![pano.name.clone()], vec![])).await.unwrap().into_inner();
     assert_eq!(resp.sessions_notified, 1);
     let added = |m: Out| if let Out::PanoramaAdded(p) = m { Some(p) } else { None };
     let at_vr = vr.until("panorama at vr", added).await;
@@ -393,7 +396,7 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
     let t1_new = iso([1.6, -1.9, 0.25], [0.2, 0.1, 1.0], 0.72);
     let new_name = alignment(&sb, &w.mr, "mr-1-lc1", "m_q1", &t1_new).await;
     let sup = pb::AlignmentSuperseded { old_alignment: al("mr-1"), new_alignment: new_name.clone() };
-    let resp = sessions.notify_site_change(authed(&w.mr, notify(vec![], vec![sup]))).await.unwrap().into_inner();
+    let resp = sessions.notify_site_change(notify(vec![], vec![sup])).await.unwrap().into_inner();
     assert_eq!(resp.sessions_notified, 1);
     mr1.until("alignment superseded", |m| {
         matches!(m, Out::AlignmentSuperseded(s) if s.new_alignment == new_name).then_some(())
@@ -437,12 +440,12 @@ async fn panoramas_and_superseded_alignments_reach_live_sessions() {
 
     // Bad input: unknown panorama, another site's names.
     let err = sessions
-        .notify_site_change(authed(&w.mr, notify(vec![format!("sites/{SITE}/maps/main/panoramas/nope")], vec![])))
+        .notify_site_change(notify(vec![format!("sites/{SITE}/maps/main/panoramas/nope")], vec![]))
         .await
         .unwrap_err();
     assert_eq!(err.code(), Code::NotFound, "{err:?}");
     let err = sessions
-        .notify_site_change(authed(&w.mr, notify(vec!["sites/other/maps/main/panoramas/p".into()], vec![])))
+        .notify_site_change(notify(vec!["sites/other/maps/main/panoramas/p".into()], vec![]))
         .await
         .unwrap_err();
     assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");

@@ -98,3 +98,14 @@ pub const BUF: &str = "SIM_BUF";
 /// (e.g. `0.1.0` for `scripts/images --release`); unset, the tests build
 /// `<version>-dev` from the dev binaries.
 pub const TEST_IMAGE_TAG: &str = "SIM_TEST_IMAGE_TAG";
+
+/// Gateway: how long a verified token is trusted before the token table is
+/// asked again (revocation reaches every replica within this), ms.
+pub const TOKEN_CACHE_MS: &str = "SIM_TOKEN_CACHE_MS";
+/// Gateway: lifetime of a new token that asks for none, seconds.
+pub const TOKEN_DEFAULT_TTL_SECS: &str = "SIM_TOKEN_DEFAULT_TTL_SECS";
+/// Gateway: longest lifetime a new token may ask for, seconds.
+pub const TOKEN_MAX_TTL_SECS: &str = "SIM_TOKEN_MAX_TTL_SECS";
+/// Gateway: failed authentications per source address per minute before
+/// further calls from it are refused with RESOURCE_EXHAUSTED.
+pub const AUTH_FAILURES_PER_MINUTE: &str = "SIM_AUTH_FAILURES_PER_MINUTE";

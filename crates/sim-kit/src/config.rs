@@ -40,6 +40,25 @@ pub struct ServerArgs {
     /// Grace period for in-flight calls on shutdown, seconds.
     #[arg(long, env = env::SHUTDOWN_GRACE_SECS, default_value_t = 10)]
     pub shutdown_grace_secs: u64,
+
+    /// Gateway: how long a verified token is trusted before the token table
+    /// is asked again, ms; a revoked token stops working on every replica
+    /// within this, and open streams of it are closed.
+    #[arg(long, env = env::TOKEN_CACHE_MS, default_value_t = 1000)]
+    pub token_cache_ms: u64,
+
+    /// Gateway: lifetime of a new token that asks for none, seconds (30 days).
+    #[arg(long, env = env::TOKEN_DEFAULT_TTL_SECS, default_value_t = 30 * 24 * 3600)]
+    pub token_default_ttl_secs: u64,
+
+    /// Gateway: longest lifetime a new token may ask for, seconds (365 days).
+    #[arg(long, env = env::TOKEN_MAX_TTL_SECS, default_value_t = 365 * 24 * 3600)]
+    pub token_max_ttl_secs: u64,
+
+    /// Gateway: failed authentications per source address per minute; beyond
+    /// it calls from that address are RESOURCE_EXHAUSTED until the minute ends.
+    #[arg(long, env = env::AUTH_FAILURES_PER_MINUTE, default_value_t = 60)]
+    pub auth_failures_per_minute: u32,
 }
 
 /// CLI spelling of [`LogFormat`].
@@ -90,6 +109,10 @@ impl Default for ServerArgs {
             max_message_bytes: 64 * 1024 * 1024,
             internal_secret: String::new(),
             shutdown_grace_secs: 10,
+            token_cache_ms: 1000,
+            token_default_ttl_secs: 30 * 24 * 3600,
+            token_max_ttl_secs: 365 * 24 * 3600,
+            auth_failures_per_minute: 60,
         }
     }
 }

@@ -5,6 +5,7 @@
 //! - [`telemetry`]: tracing initialisation (human or JSON logs).
 //! - [`server`]: the tower layer stack, health, reflection and graceful shutdown.
 //! - [`principal`]: the caller identity the gateway signs and backends verify.
+//! - [`policy`]: the one authorization policy (method × role), as data.
 //! - [`names`]: AIP-122 resource-name parsing.
 //! - [`convert`]: validated conversion between API messages and nalgebra types.
 //! - [`service_error`]: the one error contract and its mapping to `Status`.
@@ -14,6 +15,7 @@ pub mod convert;
 pub use sim_env as env;
 pub mod limits;
 pub mod names;
+pub mod policy;
 pub mod principal;
 pub mod probe;
 pub mod server;

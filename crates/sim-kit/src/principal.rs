@@ -4,9 +4,16 @@
 //! the signature verifies with the shared internal secret, and the gateway
 //! strips both headers from incoming calls, so a client cannot forge them.
 //!
-//! **Architecture Invariant:** authorization by *role* happens in the gateway
-//! ([`Role::may_call`]); authorization by *site* happens in the backend that
-//! parses the resource name ([`Principal::require_site`]).
+//! **Architecture Invariant:** authorization by *role* follows the one policy
+//! ([`crate::policy`]): the gateway checks every call, the session service
+//! every stream operation; authorization by *site* happens in the backend that
+//! parses the resource name ([`Principal::require_site`]). An admin is limited
+//! to its sites like any other role.
+//!
+//! Service-to-service calls (`NotifySiteChange`) carry, besides the caller's
+//! principal, an *internal mark* ([`mark_internal`]): an HMAC over the
+//! principal and the calling service's name. The gateway strips it from
+//! incoming calls and never adds it, so no token can produce one.
 
 use base64::Engine as _;
 use hmac::{Hmac, Mac};
@@ -56,35 +63,10 @@ impl Role {
         }
     }
 
-    /// Whether this role may call `/{service}/{method}`. Reads (Get/List/
-    /// Download, WhoAmI) are open to every role; writes depend on the role.
+    /// Whether this role may call `/{service}/{method}`: the one policy,
+    /// [`crate::policy`].
     pub fn may_call(self, service: &str, method: &str) -> bool {
-        use sim_proto::service_names as s;
-        let read = method.starts_with("Get")
-            || method.starts_with("List")
-            || method.starts_with("Download")
-            || method == "WhoAmI";
-        match self {
-            Role::Admin => true,
-            _ if service == s::ADMIN => method == "WhoAmI",
-            _ if read => true,
-            // Asset managers look at past inspections; they may watch a live
-            // session as observers but change nothing else.
-            Role::AssetManager => service == s::SESSION,
-            Role::Inspector | Role::RemoteExpert => {
-                service == s::LOCALIZATION
-                    || service == s::SEGMENTATION
-                    || service == s::SESSION
-                    || (service == s::MAP_STORE
-                        && ["Inspection", "Annotation", "Alignment", "Panorama"].iter().any(|r| method.ends_with(r)))
-            }
-            Role::Robot => {
-                service == s::LOCALIZATION
-                    || service == s::SEGMENTATION
-                    || service == s::SESSION
-                    || (service == s::MAP_STORE && !method.ends_with("Site") && !method.ends_with("Structure"))
-            }
-        }
+        crate::policy::allows(self, service, method)
     }
 }
 
@@ -121,7 +103,7 @@ pub struct Principal {
 impl Principal {
     /// Whether the caller may touch `site`.
     pub fn can_access_site(&self, site: &str) -> bool {
-        self.role == Role::Admin || self.sites.iter().any(|s| s == "*" || s == site)
+        self.sites.iter().any(|s| s == "*" || s == site)
     }
 
     /// [`AccessDenied`] (`PERMISSION_DENIED`) unless the caller may touch `site`.
@@ -133,9 +115,9 @@ impl Principal {
         }
     }
 
-    /// [`AccessDenied`] unless the caller may touch every site (admin or `*`).
+    /// [`AccessDenied`] unless the caller may touch every site (`*`).
     pub fn require_all_sites(&self) -> Result<(), AccessDenied> {
-        if self.role == Role::Admin || self.sites.iter().any(|s| s == "*") {
+        if self.sites.iter().any(|s| s == "*") {
             Ok(())
         } else {
             Err(AccessDenied::AllSites { subject: self.subject.clone(), sites: self.sites.clone() })
@@ -182,6 +164,57 @@ impl Principal {
     }
 }
 
+/// Metadata key of the internal mark: `{service}.{hmac}`.
+pub const INTERNAL_HEADER: &str = "x-sim-internal";
+
+fn internal_mac(secret: &[u8], service: &str, principal_value: &[u8]) -> String {
+    let mut data = Vec::with_capacity(service.len() + principal_value.len() + 10);
+    data.extend_from_slice(b"internal\0");
+    data.extend_from_slice(service.as_bytes());
+    data.push(0);
+    data.extend_from_slice(principal_value);
+    sign(secret, &data)
+}
+
+/// Marks the principal already signed into `metadata` as sent by the SIM
+/// service `service` (letters, digits, '-'): only services holding the
+/// internal secret can, and only internal methods need it.
+pub fn mark_internal(metadata: &mut MetadataMap, secret: &[u8], service: &str) {
+    let Some(value) = metadata.get(PRINCIPAL_HEADER).map(|v| v.as_encoded_bytes().to_vec()) else { return };
+    let mark = format!("{service}.{}", internal_mac(secret, service, &value));
+    if let Ok(v) = mark.parse() {
+        metadata.insert(INTERNAL_HEADER, v);
+    }
+}
+
+/// The SIM service that made this call, when it carries a valid internal mark.
+pub fn internal_caller(metadata: &MetadataMap, secret: &[u8]) -> Option<String> {
+    let value = metadata.get(PRINCIPAL_HEADER)?.as_encoded_bytes();
+    let mark = metadata.get(INTERNAL_HEADER)?.to_str().ok()?;
+    let (service, mac) = mark.split_once('.')?;
+    let expected = internal_mac(secret, service, value);
+    // Constant-time compare of the two hex strings.
+    let ok =
+        expected.len() == mac.len() && expected.bytes().zip(mac.bytes()).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0;
+    ok.then(|| service.to_string())
+}
+
+/// The caller is not a SIM service but the method is internal: `PERMISSION_DENIED`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{method} may be called only by SIM services, not by {subject}")]
+pub struct InternalOnly {
+    pub method: &'static str,
+    pub subject: String,
+}
+
+impl crate::service_error::ServiceError for InternalOnly {
+    fn code(&self) -> tonic::Code {
+        tonic::Code::PermissionDenied
+    }
+}
+
+crate::impl_status_from!(InternalOnly);
+
 /// The caller's identity is missing or does not verify: `UNAUTHENTICATED`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]
@@ -219,6 +252,20 @@ impl Verifier {
 
     pub fn secret(&self) -> &[u8] {
         &self.secret
+    }
+
+    /// The verified principal of `req`, which must carry an internal mark
+    /// (a call from another SIM service for internal `method`).
+    pub fn internal_principal<T>(
+        &self,
+        req: &tonic::Request<T>,
+        method: &'static str,
+    ) -> Result<Principal, tonic::Status> {
+        let p = self.principal(req)?;
+        match internal_caller(req.metadata(), &self.secret) {
+            Some(_) => Ok(p),
+            None => Err(InternalOnly { method, subject: p.subject }.into()),
+        }
     }
 }
 
@@ -265,6 +312,32 @@ mod tests {
         assert!(Principal::from_metadata(&md, b"other").is_err());
         assert!(back.require_site("s1").is_ok());
         assert!(back.require_site("s2").is_err());
+    }
+
+    #[test]
+    fn internal_mark_verifies_only_with_the_secret_and_the_principal() {
+        let p = Principal { subject: "tokens/a".into(), role: Role::Admin, sites: vec!["*".into()], issued_at: 0 };
+        let mut h = http::HeaderMap::new();
+        p.sign_into(b"secret", &mut h);
+        let mut md = MetadataMap::from_headers(h);
+        assert_eq!(internal_caller(&md, b"secret"), None);
+        mark_internal(&mut md, b"secret", "localization");
+        assert_eq!(internal_caller(&md, b"secret").as_deref(), Some("localization"));
+        assert_eq!(internal_caller(&md, b"other"), None);
+        // The mark is bound to the principal it was made for.
+        let mut h2 = http::HeaderMap::new();
+        Principal { subject: "tokens/b".into(), ..p }.sign_into(b"secret", &mut h2);
+        let mut md2 = MetadataMap::from_headers(h2);
+        md2.insert(INTERNAL_HEADER, md.get(INTERNAL_HEADER).unwrap().clone());
+        assert_eq!(internal_caller(&md2, b"secret"), None);
+    }
+
+    #[test]
+    fn an_admin_is_limited_to_its_sites() {
+        let p = Principal { subject: "tokens/a".into(), role: Role::Admin, sites: vec!["s1".into()], issued_at: 0 };
+        assert!(p.require_site("s1").is_ok());
+        assert!(p.require_site("s2").is_err());
+        assert!(p.require_all_sites().is_err());
     }
 
     #[test]

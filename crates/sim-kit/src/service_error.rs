@@ -45,7 +45,16 @@ pub trait ServiceError: std::error::Error {
     fn details(&self) -> ErrorDetails {
         ErrorDetails::default()
     }
+
+    /// For a throttled call: when to retry (default: none). Sent as
+    /// `grpc-retry-pushback-ms` (gRPC's retry pushback) and `retry-after` (s).
+    fn retry_after(&self) -> Option<std::time::Duration> {
+        None
+    }
 }
+
+/// Metadata key of the retry pushback, milliseconds (gRPC A6).
+pub const RETRY_PUSHBACK_HEADER: &str = "grpc-retry-pushback-ms";
 
 /// The one conversion of a service error into a `Status`.
 pub fn into_status<E: ServiceError + ?Sized>(e: &E) -> Status {
@@ -64,6 +73,14 @@ pub fn into_status<E: ServiceError + ?Sized>(e: &E) -> Status {
         && let Ok(v) = v.to_string().parse()
     {
         status.metadata_mut().insert(CURRENT_VERSION_HEADER, v);
+    }
+    if let Some(after) = e.retry_after() {
+        if let Ok(v) = after.as_millis().to_string().parse() {
+            status.metadata_mut().insert(RETRY_PUSHBACK_HEADER, v);
+        }
+        if let Ok(v) = after.as_secs().max(1).to_string().parse() {
+            status.metadata_mut().insert("retry-after", v);
+        }
     }
     status
 }

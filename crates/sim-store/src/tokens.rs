@@ -20,9 +20,11 @@ pub struct TokenRow {
     /// Site ids; `*` = all.
     pub sites: Vec<String>,
     pub create_time: DateTime<Utc>,
+    /// When the token stops working; `None` = never.
+    pub expire_time: Option<DateTime<Utc>>,
 }
 
-const COLS: &str = "id, display_name, role, sites, create_time";
+const COLS: &str = "id, display_name, role, sites, create_time, expire_time";
 
 fn decode(row: &PgRow) -> Result<TokenRow> {
     let role: String = row.try_get("role")?;
@@ -32,12 +34,24 @@ fn decode(row: &PgRow) -> Result<TokenRow> {
         role: Role::parse(&role).ok_or_else(|| Error::Corrupt(format!("unknown role {role:?}")))?,
         sites: row.try_get("sites")?,
         create_time: row.try_get("create_time")?,
+        expire_time: row.try_get("expire_time")?,
     })
 }
 
 impl Store {
     /// Mints a token; returns its row and the bearer secret (shown only once).
     pub async fn create_token(&self, display_name: &str, role: Role, sites: &[String]) -> Result<(TokenRow, String)> {
+        self.create_token_expiring(display_name, role, sites, None).await
+    }
+
+    /// Like [`Store::create_token`], valid until `expire_time` (`None` = never).
+    pub async fn create_token_expiring(
+        &self,
+        display_name: &str,
+        role: Role,
+        sites: &[String],
+        expire_time: Option<DateTime<Utc>>,
+    ) -> Result<(TokenRow, String)> {
         let id = uuid::Uuid::now_v7().to_string();
         let secret = format!(
             "simt_{}",
@@ -45,14 +59,15 @@ impl Store {
         );
         let hash = sim_kit::principal::hash_token(&secret);
         let row = sqlx::query(
-            "INSERT INTO api_tokens (id, display_name, role, sites, token_hash) VALUES ($1, $2, $3, $4, $5) \
-             RETURNING id, display_name, role, sites, create_time",
+            "INSERT INTO api_tokens (id, display_name, role, sites, token_hash, expire_time) \
+             VALUES ($1, $2, $3, $4, $5, $6) RETURNING id, display_name, role, sites, create_time, expire_time",
         )
         .bind(&id)
         .bind(display_name)
         .bind(role.as_str())
         .bind(sites.to_vec())
         .bind(hash)
+        .bind(expire_time)
         .fetch_one(&self.pool)
         .await?;
         Ok((decode(&row)?, secret))
@@ -60,12 +75,23 @@ impl Store {
 
     /// The token whose secret hashes to `token_hash`, if any.
     pub async fn find_token_by_hash(&self, token_hash: &str) -> Result<Option<TokenRow>> {
+        let row = sqlx::query(
+            "SELECT id, display_name, role, sites, create_time, expire_time FROM api_tokens WHERE token_hash = $1",
+        )
+        .bind(token_hash)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(decode).transpose()
+    }
+
+    /// Token `id`; NotFound if absent.
+    pub async fn get_token(&self, id: &str) -> Result<TokenRow> {
         let row =
-            sqlx::query("SELECT id, display_name, role, sites, create_time FROM api_tokens WHERE token_hash = $1")
-                .bind(token_hash)
+            sqlx::query("SELECT id, display_name, role, sites, create_time, expire_time FROM api_tokens WHERE id = $1")
+                .bind(id)
                 .fetch_optional(&self.pool)
                 .await?;
-        row.as_ref().map(decode).transpose()
+        row.as_ref().map(decode).transpose()?.ok_or_else(|| Error::not_found("token", format!("tokens/{id}")))
     }
 
     /// Lists tokens, oldest first.

@@ -16,6 +16,15 @@ pub enum Error {
     /// Token management is for admins.
     #[error("role {role} may not manage tokens")]
     NotAdmin { role: &'static str },
+    /// Too many failed authentications from the caller's address.
+    #[error("too many failed authentications from this address: retry in {} s", .retry_after.as_secs().max(1))]
+    Throttled { retry_after: std::time::Duration },
+    /// The caller may not touch that site (token management).
+    #[error("principal {subject} may not manage tokens of site {site:?}")]
+    SiteDenied { subject: String, site: String },
+    /// The caller may not touch what it asked for.
+    #[error(transparent)]
+    AccessDenied(#[from] sim_kit::principal::AccessDenied),
     /// The request is malformed.
     #[error(transparent)]
     Invalid(#[from] InvalidRequest),
@@ -57,11 +66,21 @@ impl ServiceError for Error {
     fn code(&self) -> Code {
         match self {
             Error::Unauthenticated(_) => Code::Unauthenticated,
-            Error::RoleDenied { .. } | Error::NotAdmin { .. } => Code::PermissionDenied,
+            Error::RoleDenied { .. } | Error::NotAdmin { .. } | Error::SiteDenied { .. } | Error::AccessDenied(_) => {
+                Code::PermissionDenied
+            }
+            Error::Throttled { .. } => Code::ResourceExhausted,
             Error::Invalid(_) => Code::InvalidArgument,
             Error::TokenNotFound(_) => Code::NotFound,
             Error::TokenStore(_) | Error::BackendUnavailable { .. } => Code::Unavailable,
             Error::BackendUrl { .. } | Error::Store(_) => Code::Internal,
+        }
+    }
+
+    fn retry_after(&self) -> Option<std::time::Duration> {
+        match self {
+            Error::Throttled { retry_after } => Some(*retry_after),
+            _ => None,
         }
     }
 

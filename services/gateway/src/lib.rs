@@ -16,6 +16,7 @@ mod auth;
 pub mod backends;
 mod error;
 mod proxy;
+mod watch;
 
 use std::sync::Arc;
 
@@ -83,10 +84,11 @@ pub async fn build_with(
     local: &backends::LocalBackends,
 ) -> Result<SimServer, Error> {
     use backends::Upstream;
-    let auth = Arc::new(auth::Authenticator::new(store, &config.bootstrap_token, secret));
+    let settings = auth::Settings::from_args(&config.server);
+    let auth = Arc::new(auth::Authenticator::new(store, &config.bootstrap_token, secret, settings));
     let b = backends::Backends::connect(config)?;
     let server = SimServer::new("gateway", config.server.serve_options());
-    let admin = AdminServiceServer::new(admin::Admin::new(auth.clone()))
+    let admin = AdminServiceServer::new(admin::Admin::new(auth.clone(), admin::Lifetimes::from_args(&config.server)))
         .max_decoding_message_size(config.server.max_message_bytes);
     let server = server
         .add_service(admin)

@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 
 use http::{Request, Response};
-use sim_kit::principal::{PRINCIPAL_HEADER, SIGNATURE_HEADER};
+use sim_kit::principal::{INTERNAL_HEADER, PRINCIPAL_HEADER, SIGNATURE_HEADER};
 use tonic::Status;
 use tonic::body::Body;
 use tonic::server::NamedService;
@@ -24,6 +24,8 @@ use tower::{Service, ServiceExt};
 use crate::auth::Authenticator;
 use crate::backends::Upstream;
 use crate::error::Error;
+use crate::watch::Watched;
+use tonic::transport::server::TcpConnectInfo;
 
 /// A backend service family routed by the gateway.
 pub trait Backend: Send + Sync + 'static {
@@ -91,11 +93,15 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
         Box::pin(async move {
             let method = req.uri().path().rsplit('/').next().unwrap_or_default().to_string();
             let bearer = req.headers().get(http::header::AUTHORIZATION).and_then(|v| v.to_str().ok());
-            let principal = match auth.authenticate(bearer).await {
-                Ok(p) => p,
+            let source = req.extensions().get::<TcpConnectInfo>().and_then(|c| c.remote_addr()).map(|a| a.ip());
+            let verified = match auth.authenticate_from(bearer, source).await {
+                Ok(v) => v,
                 Err(e) => return Ok(Status::from(e).into_http()),
             };
-            if !principal.role.may_call(B::NAME, &method) {
+            let principal = &verified.principal;
+            // The one policy (sim_kit::policy): unknown non-read methods and
+            // internal methods are denied to every token.
+            if !sim_kit::policy::allows(principal.role, B::NAME, &method) {
                 tracing::info!(subject = %principal.subject, role = principal.role.as_str(), service = B::NAME, method = %method, "call denied by role");
                 let denied = Error::RoleDenied { role: principal.role.as_str(), service: B::NAME, method };
                 return Ok(Status::from(denied).into_http());
@@ -104,19 +110,22 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
             let headers = req.headers_mut();
             headers.remove(PRINCIPAL_HEADER);
             headers.remove(SIGNATURE_HEADER);
+            headers.remove(INTERNAL_HEADER);
             headers.remove(http::header::AUTHORIZATION);
             principal.sign_into(auth.secret(), headers);
 
+            // The call ends when its token does (revoked or expired).
+            let watch = |resp: Response<Body>| resp.map(|b| Body::new(Watched::new(b, auth.clone(), verified.clone())));
             let mut channel = match upstream {
                 Upstream::Remote(pool) => pool.pick(),
-                Upstream::Local(svc) => return svc.oneshot(req).await,
+                Upstream::Local(svc) => return svc.oneshot(req).await.map(watch),
             };
             let ready = match channel.ready().await {
                 Ok(c) => c,
                 Err(err) => return Ok(unavailable::<B>(&err)),
             };
             match ready.call(req).await {
-                Ok(resp) => Ok(resp),
+                Ok(resp) => Ok(watch(resp)),
                 Err(err) => Ok(unavailable::<B>(&err)),
             }
         })

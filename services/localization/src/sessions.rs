@@ -54,6 +54,8 @@ impl Sessions {
         let msg = pb::NotifySiteChangeRequest { site: site.to_string(), panoramas, superseded_alignments: superseded };
         let mut req = tonic::Request::new(msg);
         sign(caller, self.secret.bytes(), req.metadata_mut());
+        // NotifySiteChange accepts only calls marked as from a SIM service.
+        sim_kit::principal::mark_internal(req.metadata_mut(), self.secret.bytes(), "localization");
         match client.notify_site_change(req).await {
             Ok(r) => {
                 tracing::info!(site = %site, sessions = r.into_inner().sessions_notified, "live sessions notified")

@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use sim_kit::convert;
 use sim_kit::names::AlignmentName;
+use sim_kit::policy::{self, StreamOp};
 use sim_kit::principal::Principal;
 use sim_proto::v1 as pb;
 use sim_proto::v1::join_request::Message as In;
@@ -151,6 +152,13 @@ impl Connection {
             self.outbox.error(&Error::invalid("the first message of a session stream must be hello"), "");
             return Ok(());
         };
+        if let Some(op) = stream_op(&msg)
+            && let Err(e) = self.require(op)
+        {
+            tracing::info!(role = self.principal.role.as_str(), op = op.as_str(), "stream operation denied by role");
+            self.outbox.error(&e, operation_id(&msg));
+            return Ok(());
+        }
         let res = match msg {
             In::Hello(_) => return Ok(()),
             In::Pose(p) => self.pose(p).await,
@@ -166,6 +174,16 @@ impl Connection {
             self.outbox.error(&e, "");
         }
         Ok(())
+    }
+
+    /// [`Error::RoleDenied`] unless the participant's role (from its signed
+    /// principal, not the kind it declared) may run `op`.
+    fn require(&self, op: StreamOp) -> Result<(), Error> {
+        if policy::allows_op(self.principal.role, op) {
+            Ok(())
+        } else {
+            Err(Error::RoleDenied { role: self.principal.role.as_str(), op: op.as_str() })
+        }
     }
 
     /// Hands an annotation or robot message, with the participant as it is
@@ -189,6 +207,13 @@ impl Connection {
         };
         // Refusing the site ends the stream.
         self.principal.require_site(h.inspection.site())?;
+        // Robot targets go to ROBOT participants: only a robot's token may be one.
+        if h.kind == pb::ParticipantKind::Robot
+            && let Err(e) = self.require(StreamOp::RobotStatus)
+        {
+            self.outbox.error(&e, "");
+            return Ok(());
+        }
         let span = tracing::info_span!("session.connection.join", inspection = %h.inspection, device = %h.device_id);
         match self.join(h).instrument(span).await {
             Ok(j) => self.joined = Some(j),
@@ -327,5 +352,33 @@ impl Connection {
             tracing::info!(participant = %j.id(), "participant left");
         }
         self.hub.release(&j.session);
+    }
+}
+
+/// The policy's name of what `msg` does (`None` for hello and empty messages).
+fn stream_op(msg: &In) -> Option<StreamOp> {
+    use sim_proto::v1::annotation_operation::Operation;
+    Some(match msg {
+        In::Hello(_) => return None,
+        In::Pose(_) => StreamOp::Pose,
+        In::Alignment(_) => StreamOp::Alignment,
+        In::Annotation(op) => match op.operation {
+            Some(Operation::Create(_)) => StreamOp::AnnotationCreate,
+            Some(Operation::Update(_)) => StreamOp::AnnotationUpdate,
+            Some(Operation::Delete(_)) => StreamOp::AnnotationDelete,
+            None => return None,
+        },
+        In::RobotTarget(_) => StreamOp::RobotTarget,
+        In::RobotStatus(_) => StreamOp::RobotStatus,
+    })
+}
+
+/// The operation id a refusal of `msg` is reported under.
+fn operation_id(msg: &In) -> &str {
+    match msg {
+        In::Annotation(op) => &op.operation_id,
+        In::RobotTarget(t) => &t.target_id,
+        In::RobotStatus(s) => &s.target_id,
+        _ => "",
     }
 }

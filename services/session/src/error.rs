@@ -33,6 +33,10 @@ pub enum Error {
     /// This kind of participant may not send this message.
     #[error("only {allowed} participants may {action}")]
     NotAllowed { allowed: &'static str, action: &'static str },
+    /// The participant's role (from its token) may not run this operation
+    /// (the one policy, `sim_kit::policy`).
+    #[error("role {role} may not {op} on a session stream")]
+    RoleDenied { role: &'static str, op: &'static str },
     /// A robot target for a participant that is not in the session.
     #[error("no participant {0:?} in this session")]
     NoSuchParticipant(String),
@@ -118,7 +122,7 @@ impl ServiceError for Error {
             Error::Invalid(e) => e.code(),
             Error::Access(e) => e.code(),
             Error::Frame(_) | Error::AlignmentOtherSource { .. } => Code::InvalidArgument,
-            Error::NotAllowed { .. } => Code::PermissionDenied,
+            Error::NotAllowed { .. } | Error::RoleDenied { .. } => Code::PermissionDenied,
             Error::AlreadyJoined
             | Error::NotAligned { .. }
             | Error::NoSuchParticipant(_)

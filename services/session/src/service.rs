@@ -42,7 +42,8 @@ impl SessionService for Sessions {
         &self,
         req: Request<pb::NotifySiteChangeRequest>,
     ) -> Result<Response<pb::NotifySiteChangeResponse>, Status> {
-        let principal = self.verifier.principal(&req)?;
+        // Only another SIM service (localization) may announce site changes.
+        let principal = self.verifier.internal_principal(&req, "NotifySiteChange")?;
         let sessions_notified = crate::notify::site_change(&self.hub, &principal, req.get_ref()).await?;
         Ok(Response::new(pb::NotifySiteChangeResponse { sessions_notified }))
     }

@@ -247,7 +247,12 @@ pub async fn connect(url: &str, p: Option<Principal>) -> Result<Client, Status> 
 
 impl Client {
     pub async fn join(url: &str, h: pb::Hello) -> (Client, pb::Snapshot, u64) {
-        let mut c = connect(url, Some(principal(&[SITE]))).await.expect("join");
+        // A robot joins with a robot's token (the policy checks the role).
+        let mut p = principal(&[SITE]);
+        if h.kind == pb::ParticipantKind::Robot as i32 {
+            p.role = Role::Robot;
+        }
+        let mut c = connect(url, Some(p)).await.expect("join");
         c.send(In::Hello(h)).await;
         let r = c.next().await;
         match r.message {
