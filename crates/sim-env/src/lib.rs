@@ -94,6 +94,13 @@ pub const TEST_ADMIN_URL: &str = "SIM_TEST_ADMIN_URL";
 pub const TEST_NATS_URL: &str = "SIM_TEST_NATS_URL";
 /// Tests: the `buf` binary for the proto lint.
 pub const BUF: &str = "SIM_BUF";
+
+/// simctl: gateway URL (default `http://127.0.0.1:50051`).
+pub const ENDPOINT: &str = "SIM_ENDPOINT";
+/// simctl: bearer token.
+pub const TOKEN: &str = "SIM_TOKEN";
+/// simctl: config file (`endpoint = ...`, `token = ...` lines).
+pub const CONFIG: &str = "SIM_CONFIG";
 /// Tests: tag of the service images tests/tests/images.rs checks and runs
 /// (e.g. `0.1.0` for `scripts/images --release`); unset, the tests build
 /// `<version>-dev` from the dev binaries.
