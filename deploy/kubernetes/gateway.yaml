@@ -36,8 +36,11 @@ spec:
             grpc: { port: 50051 }
             initialDelaySeconds: 10
             periodSeconds: 20
+          # Peak RSS 30 MiB running the demo from the release image (tests/tests/images.rs
+          # checks the peak stays under the request; BENCHMARKS.md, images); the limit
+          # leaves room for the largest requests the service accepts.
           resources:
-            requests: { cpu: "500m", memory: 256Mi }
+            requests: { cpu: "500m", memory: 64Mi }
             limits: { memory: 256Mi }
           securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
 ---

@@ -32,8 +32,11 @@ spec:
             grpc: { port: 50053 }
             initialDelaySeconds: 10
             periodSeconds: 20
+          # Peak RSS 133 MiB running the demo from the release image (tests/tests/images.rs
+          # checks the peak stays under the request; BENCHMARKS.md, images); the limit
+          # leaves room for the largest requests the service accepts.
           resources:
-            requests: { cpu: "1", memory: 2Gi }
+            requests: { cpu: "1", memory: 384Mi }
             limits: { memory: 2Gi }
           securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
           # The learned models (xfeat/, crack_unet/, ...: the models directory) at

@@ -33,8 +33,11 @@ spec:
             grpc: { port: 50055 }
             initialDelaySeconds: 10
             periodSeconds: 20
+          # Peak RSS 31 MiB running the demo from the release image (tests/tests/images.rs
+          # checks the peak stays under the request; BENCHMARKS.md, images); the limit
+          # leaves room for the largest requests the service accepts.
           resources:
-            requests: { cpu: "500m", memory: 512Mi }
+            requests: { cpu: "500m", memory: 64Mi }
             limits: { memory: 512Mi }
           securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
 ---

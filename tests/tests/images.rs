@@ -75,7 +75,7 @@ fn check_image(service: &str) {
     let bytes = c.rootfs_bytes();
     let binary = std::fs::metadata(c.rootfs.join(exe.trim_start_matches('/'))).unwrap().len();
     println!(
-        "image {}: {:.1} MB root filesystem ({:.1} MB of it the stripped dev binary)",
+        "image {}: {:.1} MB root filesystem ({:.1} MB of it the stripped binary)",
         imgs.name(service),
         bytes as f64 / 1e6,
         binary as f64 / 1e6
@@ -197,6 +197,27 @@ fn stack_services(db: &str, ports: &BTreeMap<&str, u16>) -> BTreeMap<String, ima
     out
 }
 
+/// The memory request of a service's Deployment (deploy/kubernetes/<service>.yaml), bytes.
+fn memory_request(service: &str) -> u64 {
+    let path = images::root().join(format!("deploy/kubernetes/{service}.yaml"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let deployment = serde_yaml_ng::Deserializer::from_str(&text)
+        .map(|d| <serde_yaml_ng::Value as serde::Deserialize>::deserialize(d).unwrap())
+        .find(|d| d["kind"].as_str() == Some("Deployment"))
+        .unwrap();
+    let q =
+        deployment["spec"]["template"]["spec"]["containers"][0]["resources"]["requests"]["memory"].as_str().unwrap();
+    let (n, unit) = q.split_at(q.find(|c: char| !c.is_ascii_digit()).unwrap_or(q.len()));
+    let n: u64 = n.parse().unwrap();
+    n * match unit {
+        "Ki" => 1 << 10,
+        "Mi" => 1 << 20,
+        "Gi" => 1 << 30,
+        "" => 1,
+        other => panic!("{service}: memory unit {other}"),
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stack_from_images_runs_the_demo() {
     let Some(imgs) = tokio::task::spawn_blocking(images::images).await.unwrap() else { return };
@@ -267,6 +288,20 @@ async fn stack_from_images_runs_the_demo() {
     demo.args(["--gateway", &gateway, "--token", sim_tests::BOOTSTRAP, "--report"]).arg(&report);
     let demo = tokio::task::spawn_blocking(move || demo.output().expect("run sim-demo")).await.unwrap();
     let demo_out = String::from_utf8_lossy(&demo.stdout).to_string() + &String::from_utf8_lossy(&demo.stderr);
+    // Memory of each service after the demo (peak and current resident set), also when it failed.
+    let mut peaks = Vec::new();
+    for r in &running {
+        let kb = |k| images::proc_status(r.pid, k).and_then(|v| v.parse::<u64>().ok()).unwrap_or_default();
+        let request = memory_request(&r.container.service);
+        println!(
+            "memory {:<12} peak RSS {:>6.1} MiB, RSS after the demo {:>6.1} MiB (Kubernetes request {} MiB)",
+            r.container.service,
+            kb("VmHWM") as f64 / 1024.0,
+            kb("VmRSS") as f64 / 1024.0,
+            request >> 20
+        );
+        peaks.push((r.container.service.clone(), kb("VmHWM") * 1024, request));
+    }
     let logs_text = || running.iter().map(|r| format!("--- {}\n{}", r.container.service, r.log())).collect::<String>();
     assert!(demo.status.success(), "demo failed:\n{demo_out}\n{}", logs_text());
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
@@ -276,17 +311,10 @@ async fn stack_from_images_runs_the_demo() {
         assert!(steps.contains(&step), "demo step {step} ran: {steps:?}");
     }
     println!("demo through the images' gateway: ok in {:.1} s", report["elapsed_s"].as_f64().unwrap_or_default());
-
-    // Memory of each service after the demo (peak and current resident set).
-    for r in &running {
-        let kb = |k| images::proc_status(r.pid, k).and_then(|v| v.parse::<u64>().ok()).unwrap_or_default();
-        println!(
-            "memory {:<12} peak RSS {:>6.1} MiB, RSS after the demo {:>6.1} MiB",
-            r.container.service,
-            kb("VmHWM") as f64 / 1024.0,
-            kb("VmRSS") as f64 / 1024.0
-        );
+    for (svc, peak, request) in peaks {
+        assert!(peak <= request, "{svc}: peak RSS {} MiB under the demo exceeds its memory request", peak >> 20);
     }
+
     // Stop in reverse order: the gateway first, the map store last.
     while let Some(r) = running.pop() {
         drop(r);
