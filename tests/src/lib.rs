@@ -40,6 +40,8 @@ pub struct Sandbox {
     pub stack: sim::Stack,
     pub channel: Channel,
     pub objects: std::path::PathBuf,
+    /// The sandbox's own database (to act as another replica would).
+    pub database_url: String,
 }
 
 /// Both ways the all-in-one gateway reaches its backends (`--backend-calls`):
@@ -55,6 +57,7 @@ impl Sandbox {
     /// Like [`Sandbox::start`] with extra `sim` CLI flags (e.g. limits).
     pub async fn start_with(flags: &[&str]) -> Sandbox {
         let db = fresh_database().await;
+        let database_url = db.clone();
         let objects = std::env::temp_dir().join(format!("sim-objects-{}", uuid::Uuid::new_v4().simple()));
         let mut argv = vec![
             "sim".to_string(),
@@ -79,7 +82,7 @@ impl Sandbox {
         let config = sim::Config::parse_from(argv);
         let stack = sim::Stack::start(&config).await.unwrap();
         let channel = Channel::from_shared(format!("http://{}", stack.gateway_addr)).unwrap().connect().await.unwrap();
-        Sandbox { stack, channel, objects }
+        Sandbox { stack, channel, objects, database_url }
     }
 
     pub fn map_store(&self) -> MapStoreServiceClient<Channel> {

@@ -24,7 +24,6 @@ use tower::{Service, ServiceExt};
 use crate::auth::Authenticator;
 use crate::backends::Upstream;
 use crate::error::Error;
-use crate::watch::Watched;
 use tonic::transport::server::TcpConnectInfo;
 
 /// A backend service family routed by the gateway.
@@ -114,8 +113,14 @@ impl<B: Backend> Service<Request<Body>> for Proxy<B> {
             headers.remove(http::header::AUTHORIZATION);
             principal.sign_into(auth.secret(), headers);
 
-            // The call ends when its token does (revoked or expired).
-            let watch = |resp: Response<Body>| resp.map(|b| Body::new(Watched::new(b, auth.clone(), verified.clone())));
+            // The call ends when its token does (revoked or expired): the
+            // response gets UNAUTHENTICATED and the request is cut.
+            let (req, watched) = {
+                let (parts, body) = req.into_parts();
+                let (cut, watched) = crate::watch::watch(body, auth.clone(), verified.clone());
+                (Request::from_parts(parts, Body::new(cut)), watched)
+            };
+            let watch = |resp: Response<Body>| resp.map(|b| Body::new(watched(b)));
             let mut channel = match upstream {
                 Upstream::Remote(pool) => pool.pick(),
                 Upstream::Local(svc) => return svc.oneshot(req).await.map(watch),

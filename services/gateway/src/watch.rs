@@ -1,8 +1,8 @@
 //! Open calls of a token end when the token does: the response body of every
 //! forwarded call re-checks its token every `SIM_TOKEN_CACHE_MS` and ends the
 //! call with `UNAUTHENTICATED` (trailers) once it is revoked or expired. The
-//! backend half of the call is dropped with it, so a session participant
-//! leaves and its stream stops sending.
+//! request body is cut at the same moment ([`Cut`]: the backend reads an
+//! error), so a session participant leaves and nothing more it sends arrives.
 
 use std::future::Future;
 use std::pin::Pin;
@@ -25,16 +25,58 @@ pub struct Watched {
     tick: Pin<Box<tokio::time::Sleep>>,
     check: Option<Pin<Box<dyn Future<Output = bool> + Send>>>,
     done: bool,
+    /// Set when the token ended: cuts the request body ([`Cut`]).
+    revoked: tokio::sync::watch::Sender<bool>,
+}
+
+/// The request body of a watched call: fails with `UNAUTHENTICATED` once its
+/// [`Watched`] response ended the call.
+pub struct Cut {
+    inner: Body,
+    revoked: Pin<Box<dyn Future<Output = ()> + Send>>,
+    cut: bool,
+}
+
+/// The watched response and the cut request of one call.
+pub fn watch(request: Body, auth: Arc<Authenticator>, verified: Verified) -> (Cut, impl FnOnce(Body) -> Watched) {
+    let (tx, mut rx) = tokio::sync::watch::channel(false);
+    let revoked = Box::pin(async move {
+        // A response that ended normally drops the sender: never cut then.
+        if rx.wait_for(|r| *r).await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    });
+    let cut = Cut { inner: request, revoked, cut: false };
+    let tick = Box::pin(tokio::time::sleep(auth.recheck_interval()));
+    let make = move |inner| Watched { inner, auth, verified, tick, check: None, done: false, revoked: tx };
+    (cut, make)
+}
+
+impl http_body::Body for Cut {
+    type Data = Bytes;
+    type Error = Status;
+
+    fn poll_frame(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Result<Frame<Bytes>, Status>>> {
+        let this = self.get_mut();
+        if this.cut {
+            return Poll::Ready(None);
+        }
+        if this.revoked.as_mut().poll(cx).is_ready() {
+            this.cut = true;
+            return Poll::Ready(Some(Err(Status::unauthenticated("token revoked or expired"))));
+        }
+        Pin::new(&mut this.inner).poll_frame(cx)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.cut || self.inner.is_end_stream()
+    }
 }
 
 impl Watched {
-    pub fn new(inner: Body, auth: Arc<Authenticator>, verified: Verified) -> Self {
-        let tick = Box::pin(tokio::time::sleep(auth.recheck_interval()));
-        Self { inner, auth, verified, tick, check: None, done: false }
-    }
-
     fn end(&mut self, message: &'static str) -> Poll<Option<Result<Frame<Bytes>, Status>>> {
         self.done = true;
+        let _ = self.revoked.send(true);
         tracing::info!(subject = %self.verified.principal.subject, reason = message, "open call closed");
         let mut trailers = http::HeaderMap::new();
         trailers.insert("grpc-status", http::HeaderValue::from_static("16"));
