@@ -26,7 +26,8 @@ fn png(f: &sim_scene::Frame) -> EncodedImage {
 }
 
 fn main() {
-    let engine = Engine::new(Extractors::new(ModelPaths { models_dir: "/nonexistent".into(), ort_dylib: None }), 40_000_000);
+    let engine =
+        Engine::new(Extractors::new(ModelPaths { models_dir: "/nonexistent".into(), ort_dylib: None }), 40_000_000);
     let bridge = bridge_abutment_with(&BridgeConfig { use_photos: false, ..Default::default() }).unwrap();
     let cam = PinholeCamera::from_hfov(640, 480, 60.0);
     let render = |p: &Isometry3<f64>, d: f64, seed: u64| {
@@ -63,7 +64,8 @@ fn main() {
                         height: f.height,
                         units_per_metre: 0.0,
                     };
-                    let built = engine.rgbd_anchor(ft, "rgbd", &RgbdView { image: png(&f), depth, camera: cam }).ok()?;
+                    let built =
+                        engine.rgbd_anchor(ft, "rgbd", &RgbdView { image: png(&f), depth, camera: cam }).ok()?;
                     Some(CandidateAnchor::from_built(&format!("a{i}"), built, Transform::from_isometry(*p)))
                 })
                 .collect();
@@ -74,9 +76,20 @@ fn main() {
                 let (mut loc, mut far, mut mismatch, mut unchecked, mut errs) = (0, 0, 0, 0, Vec::new());
                 // Before the check, a mismatch was LOCALIZED with the same pose.
                 let mut before_far = 0;
+                let mut ms = Vec::new();
                 for (img, truth) in images.iter().zip(query_poses) {
                     let v = engine.pinhole_view(ft, "query", img, &given, Transform::identity()).unwrap();
+                    let t = std::time::Instant::now();
                     let sol = solve(&[v], &anchors, &SolveOptions::default()).unwrap();
+                    ms.push(t.elapsed().as_secs_f64() * 1e3);
+                    if k == 1.0 {
+                        // The same solve without the focal check, for its cost.
+                        let v = engine.pinhole_view(ft, "query", img, &given, Transform::identity()).unwrap();
+                        let t = std::time::Instant::now();
+                        let opts = SolveOptions { check_intrinsics: false, ..Default::default() };
+                        let _ = solve(&[v], &anchors, &opts).unwrap();
+                        ms.push(-t.elapsed().as_secs_f64() * 1e3);
+                    }
                     let off = |s: &sim_localize::Solution| {
                         let e = s.rig_from_map.unwrap().inverse();
                         (e.isometry().translation.vector - truth.translation.vector).norm() * 100.0
@@ -96,6 +109,16 @@ fn main() {
                     errs.push(dt);
                 }
                 errs.sort_by(f64::total_cmp);
+                let (mut with, mut without): (Vec<f64>, Vec<f64>) = ms.iter().partition(|v| **v >= 0.0);
+                with.sort_by(f64::total_cmp);
+                without.sort_by(f64::total_cmp);
+                if !without.is_empty() {
+                    println!(
+                        "{ft:?} {name}: median solve {:.1} ms with the focal check, {:.1} ms without",
+                        with[with.len() / 2],
+                        -without[without.len() / 2]
+                    );
+                }
                 let med = errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN);
                 println!(
                     "{ft:?} {name} fx x{k}: {n} queries, LOCALIZED {loc} ({far} > 50 cm, {unchecked} unchecked), \

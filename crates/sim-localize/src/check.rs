@@ -40,8 +40,10 @@ impl FocalCheck {
     }
 }
 
-/// RANSAC iterations per start of the focal sweep.
-const SWEEP_ITERATIONS: usize = 500;
+/// RANSAC iterations per start of the focal sweep (at the right scale most
+/// matches are inliers: 100 samples miss an all-inlier one with p < 1e-10 at
+/// a 60 % inlier ratio; starts at wrong scales stop here).
+const SWEEP_ITERATIONS: usize = 100;
 
 /// The focal check of a pose estimated over `obs` with `cameras` (with
 /// `ransac`'s threshold and minimum inliers); `None` for spherical cameras
