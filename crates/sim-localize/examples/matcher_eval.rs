@@ -76,9 +76,14 @@ fn main() {
         let anchors: Vec<_> = refs
             .windows(2)
             .filter_map(|w| {
-                let posed = |i: usize| PosedImage { image: img(i), camera: k, pose: Transform::from_isometry(frames[i].1) };
+                let posed =
+                    |i: usize| PosedImage { image: img(i), camera: k, pose: Transform::from_isometry(frames[i].1) };
                 let built = engine.posed_anchor(FT, "posed", &[posed(w[0]), posed(w[1])]).ok()?;
-                Some(CandidateAnchor::from_built(&format!("a{}", w[0]), built, Transform::from_isometry(frames[w[0]].1)))
+                Some(CandidateAnchor::from_built(
+                    &format!("a{}", w[0]),
+                    built,
+                    Transform::from_isometry(frames[w[0]].1),
+                ))
             })
             .collect();
         let queries: Vec<_> = (1..frames.len())
@@ -119,7 +124,13 @@ fn main() {
     let queries: Vec<_> = (1..18)
         .step_by(2)
         .map(|i| {
-            let v = engine.pinhole_view(FT, "query", &png(&render(&orbit[i], 0.0, 100 + i as u64)), &cam, Transform::identity());
+            let v = engine.pinhole_view(
+                FT,
+                "query",
+                &png(&render(&orbit[i], 0.0, 100 + i as u64)),
+                &cam,
+                Transform::identity(),
+            );
             (v.unwrap(), orbit[i])
         })
         .collect();
