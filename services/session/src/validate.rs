@@ -84,6 +84,8 @@ fn annotation_name(field: &'static str, name: &str, inspection: &InspectionName)
 /// A transform into the sender's frame: valid, and its `to_frame` is `local`.
 fn rigid_in(field: &str, t: Option<&pb::RigidTransform>, local: &str) -> Result<NamedTransform, Error> {
     let r = convert::rigid(field, t)?;
+    // Copied to other participants: bounded (issue 13, finding 7).
+    free_id(&format!("{field}.from_frame"), &r.from_frame)?;
     if r.to_frame != local {
         return Err(Error::invalid(format!(
             "{field}.to_frame: {:?} is not the participant's local frame {local:?}",
@@ -98,6 +100,8 @@ pub(crate) fn pose(p: &pb::PoseSample, local: &str) -> Result<Pose, Error> {
     let pose = Pose::parse(p)?;
     let mut any = false;
     for (field, t) in pose.parts() {
+        // Copied to every receiver: bounded (issue 13, finding 7).
+        free_id(&format!("{field}.from_frame"), &t.from_frame)?;
         if t.to_frame != local {
             return Err(Error::invalid(format!(
                 "{field}.to_frame: {:?} is not the participant's local frame {local:?}",
