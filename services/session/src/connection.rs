@@ -123,7 +123,14 @@ impl Connection {
                     }
                     Ok(None) => break,
                     Err(status) => {
-                        tracing::debug!(error = %status, "stream ended by the client");
+                        // An undecodable or oversized message ends the stream
+                        // with that status (issue 13, finding 8), not OK.
+                        if let Some(e) = Error::from_inbound(&status) {
+                            tracing::info!(error = %e, "stream ended on a bad message");
+                            self.outbox.close(Some(e));
+                        } else {
+                            tracing::debug!(error = %status, "stream ended by the client");
+                        }
                         break;
                     }
                 }

@@ -37,6 +37,9 @@ pub enum Error {
     /// (the one policy, `sim_kit::policy`).
     #[error("role {role} may not {op} on a session stream")]
     RoleDenied { role: &'static str, op: &'static str },
+    /// A message on the stream larger than the server accepts.
+    #[error("message too large: {0}")]
+    TooLarge(String),
     /// A robot target for a participant that is not in the session.
     #[error("no participant {0:?} in this session")]
     NoSuchParticipant(String),
@@ -93,6 +96,21 @@ impl Error {
         Error::Invalid(InvalidRequest::Other(message.into()))
     }
 
+    /// What a failed read of the participant's stream means for the client:
+    /// an undecodable message (tonic: INTERNAL "failed to decode") is
+    /// INVALID_ARGUMENT, an oversized one RESOURCE_EXHAUSTED; `None` when the
+    /// client went away (cancelled, reset).
+    pub(crate) fn from_inbound(status: &tonic::Status) -> Option<Self> {
+        let short: String = status.message().chars().take(160).collect();
+        match status.code() {
+            Code::Internal if status.message().contains("decode") => {
+                Some(Error::invalid(format!("JoinRequest: undecodable message: {short}")))
+            }
+            Code::OutOfRange | Code::ResourceExhausted => Some(Error::TooLarge(short)),
+            _ => None,
+        }
+    }
+
     /// A failed map store call.
     pub(crate) fn store(status: tonic::Status) -> Self {
         Error::Store(Upstream { service: "map store", status })
@@ -123,6 +141,7 @@ impl ServiceError for Error {
             Error::Access(e) => e.code(),
             Error::Frame(_) | Error::AlignmentOtherSource { .. } => Code::InvalidArgument,
             Error::NotAllowed { .. } | Error::RoleDenied { .. } => Code::PermissionDenied,
+            Error::TooLarge(_) => Code::ResourceExhausted,
             Error::AlreadyJoined
             | Error::NotAligned { .. }
             | Error::NoSuchParticipant(_)
