@@ -19,6 +19,9 @@ use sim_localize::{
 use sim_scene::library::{BridgeConfig, bridge_abutment_with};
 use sim_scene::{RenderOptions, SensorNoise, look_at, render_pinhole};
 
+/// A named set: anchor poses and query poses.
+type Set = (&'static str, Vec<Isometry3<f64>>, Vec<Isometry3<f64>>);
+
 fn png(f: &sim_scene::Frame) -> EncodedImage {
     let path = std::env::temp_dir().join(format!("focal-sweep-{}.png", std::process::id()));
     sim_scene::write_rgb_png(&path, f).unwrap();
@@ -36,7 +39,7 @@ fn main() {
     };
     let at = |e: [f64; 3], t: [f64; 3]| look_at(&Point3::from(e), &Point3::from(t), &Vector3::z()).unwrap();
     let orbit = bridge.trajectory(36);
-    let sets: Vec<(&str, Vec<Isometry3<f64>>, Vec<Isometry3<f64>>)> = vec![
+    let sets: Vec<Set> = vec![
         ("orbit", orbit.iter().step_by(2).copied().collect(), orbit.iter().skip(1).step_by(2).copied().collect()),
         (
             "wall",

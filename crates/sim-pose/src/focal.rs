@@ -257,6 +257,7 @@ pub fn estimate_focal_sweep(
     opts: &FocalOptions,
 ) -> Result<FocalEstimate, PoseError> {
     let mut best = estimate_focal(cameras, observations, initial, inliers, opts)?;
+    let mut refit = false;
     for s0 in SWEEP_SCALES {
         let cams: Vec<Camera> = cameras
             .iter()
@@ -277,9 +278,17 @@ pub fn estimate_focal_sweep(
         if est.num_inliers <= best.num_inliers / 2 {
             continue;
         }
-        let start = FocalOptions { initial_scale: s0, ..*opts };
+        // A start only has to reach the right basin; the winner is refitted below.
+        let start = FocalOptions { initial_scale: s0, rounds: 2, iterations: 15, ..*opts };
         let Ok(fe) = estimate_focal(cameras, observations, &est.rig_from_world, &est.inliers, &start) else { continue };
         if fe.num_inliers > best.num_inliers || (fe.num_inliers == best.num_inliers && fe.rms_error < best.rms_error) {
+            best = fe;
+            refit = true;
+        }
+    }
+    if refit {
+        let fit = FocalOptions { initial_scale: best.scale, ..*opts };
+        if let Ok(fe) = estimate_focal(cameras, observations, &best.rig_from_world, &best.inliers, &fit) {
             best = fe;
         }
     }
