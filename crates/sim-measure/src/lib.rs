@@ -12,12 +12,15 @@
 //! * [`crack`]: crack length and widths from a mask ([`measure_crack`]), built
 //!   on [`skeleton`] (Zhang-Suen thinning, the exact distance transform,
 //!   branch tracing, Douglas-Peucker).
+//! * [`plausible`]: whether a measurement is one defect's size (one surface
+//!   patch, not the whole view, rays on the surface).
 //! * [`ply`] and [`surface`]: a site map's PLY mesh asset: which asset, its
 //!   checksum, parse and BVH, and a cache of loaded maps ([`MapSurfaces`]).
 
 pub mod area;
 pub mod crack;
 mod error;
+pub mod plausible;
 pub mod ply;
 pub mod raycast;
 pub mod skeleton;
@@ -26,6 +29,7 @@ pub mod surface;
 pub use area::{AreaMeasurement, area_uncertainty, measure_area, plane_equation};
 pub use crack::{CrackMeasurement, decode_mask, measure_crack};
 pub use error::MeasureError;
+pub use plausible::Plausibility;
 pub use ply::{PlyError, parse_ply, write_binary_ply};
 pub use raycast::{BvhCache, PosedCamera, cast_pixels};
 pub use skeleton::{Mask, Outside, distance_transform};

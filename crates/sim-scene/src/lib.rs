@@ -12,6 +12,7 @@
 //! `groundtruth.txt`. Pixel centres are at integer coordinates.
 
 pub mod dataset;
+pub mod defects;
 pub mod error;
 pub mod library;
 pub mod noise;

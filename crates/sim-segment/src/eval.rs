@@ -243,15 +243,26 @@ pub fn run_with(dataset_dir: &Path, seg: &dyn Segmenter, cfg: &EvalConfig) -> Re
     if let Some(l) = cfg.limit {
         pairs.truncate(l);
     }
+    let loaded = pairs
+        .iter()
+        .map(|(name, ip, mp)| -> Result<_, SegmentError> { Ok((name.clone(), load_image(ip)?, load_mask(mp)?)) });
+    run_pairs(&dataset_dir.display().to_string(), loaded, seg, cfg)
+}
+
+/// Evaluate on in-memory (name, image, truth) triples, e.g. rendered views;
+/// `dataset` names the set in the report.
+pub fn run_pairs<I>(dataset: &str, pairs: I, seg: &dyn Segmenter, cfg: &EvalConfig) -> Result<EvalReport, SegmentError>
+where
+    I: IntoIterator<Item = Result<(String, crate::Image, Mask), SegmentError>>,
+{
     let mut per = Vec::new();
-    for (name, ip, mp) in &pairs {
-        let img = load_image(ip)?;
-        let gt = load_mask(mp)?;
+    for p in pairs.into_iter().take(cfg.limit.unwrap_or(usize::MAX)) {
+        let (name, img, gt) = p?;
         if gt.width() != img.width() || gt.height() != img.height() || gt.area() == 0 {
             tracing::warn!(%name, "skipping: mask size mismatch or empty mask");
             continue;
         }
-        let r = eval_image(name, &img, &gt, seg, cfg)?;
+        let r = eval_image(&name, &img, &gt, seg, cfg)?;
         tracing::debug!(%name, noc90 = r.noc90, "evaluated");
         per.push(r);
     }
@@ -264,7 +275,7 @@ pub fn run_with(dataset_dir: &Path, seg: &dyn Segmenter, cfg: &EvalConfig) -> Re
     let ms = per.iter().map(|r| r.ms_per_click * r.ious.len() as f64).sum::<f64>() / calls.max(1) as f64;
     Ok(EvalReport {
         backend: seg.name().to_string(),
-        dataset: dataset_dir.display().to_string(),
+        dataset: dataset.to_string(),
         images: per.len(),
         noc85: mean(&|r| r.noc85 as f64),
         noc90: mean(&|r| r.noc90 as f64),

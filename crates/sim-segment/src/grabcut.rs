@@ -31,12 +31,19 @@ use crate::geodesic::{GeoGraph, GeodesicConfig, geodesic_labels};
 use crate::refine::{Models, refine_band};
 use crate::types::{SegmentInput, SegmentOutput};
 use crate::validate::{DEFAULT_PIXEL_BUDGET, validate};
-use crate::work::{Cache, WorkImage, fill_small_holes, keep_components, paint_disk};
+use crate::work::{Cache, WorkImage, fill_small_holes, impose_seeds, keep_components};
 
 const BGD: u8 = imgproc::GC_BGD as u8;
 const FGD: u8 = imgproc::GC_FGD as u8;
 const PR_BGD: u8 = imgproc::GC_PR_BGD as u8;
 const PR_FGD: u8 = imgproc::GC_PR_FGD as u8;
+
+/// The contrast-sized first region replaces the geodesic one only when its boundary
+/// contrast is this many times higher (a spill over the wall has almost none).
+const SIZED_CONTRAST_GAIN: f64 = 2.0;
+
+/// How far (share of the square root of its area) the cut may move the initial region's boundary outwards.
+const GROWTH_SHARE: f64 = 0.3;
 
 /// Seed of OpenCV's RNG before each GrabCut (k-means++ initialisation), for reproducible masks.
 const GRABCUT_RNG_SEED: i32 = 0x5EED;
@@ -144,12 +151,13 @@ fn init_labels(
     wi: &WorkImage,
     g: &GeoGraph,
     cfg: &GrabCutConfig,
+    geo: &GeodesicConfig,
 ) -> Result<Vec<u8>, SegmentError> {
     let (w, h) = (wi.w, wi.h);
     let n = (w * h) as usize;
     let mut lab = match (cfg.init, input.prev_mask) {
         (Init::Geodesic, _) => {
-            let gl = geodesic_labels(input, wi, g, &cfg.geo)?;
+            let gl = geodesic_labels(input, wi, g, geo)?;
             gl.fg.iter().map(|&f| if f != 0 { PR_FGD } else { PR_BGD }).collect::<Vec<u8>>()
         }
         (Init::Box, Some(m)) => wi.down_mask(m)?.iter().map(|&v| if v >= 128 { PR_FGD } else { PR_BGD }).collect(),
@@ -174,7 +182,7 @@ fn init_labels(
     }
     for s in input.seeds {
         let (x, y) = wi.seed_xy(s);
-        paint_disk(&mut lab, w, h, x, y, cfg.seed_radius, if s.is_positive() { FGD } else { BGD });
+        crate::sizing::paint_seed(&mut lab, wi, x, y, cfg.seed_radius, if s.is_positive() { FGD } else { BGD });
     }
     if let Some(r) = input.roi {
         for y in 0..h {
@@ -228,8 +236,41 @@ impl Segmenter for GrabCutSegmenter {
             Ok((wi, g))
         })?;
         let (wi, g) = (&prep.0, &prep.1);
+        let (mut out, mut models, contrast) = self.run(input, wi, g, img_hash, &self.cfg.geo)?;
+        // A first click whose region covers most of the frame or its border (the
+        // geodesic labelling against the border won the wall around a small
+        // defect): size the region by the contrast around the clicks instead, and
+        // keep it when it is the more plausible answer, or as plausible with a
+        // boundary of clearly more distinct colours.
+        if input.prev_mask.is_none() && crate::quality::plausibility(&out.mask) < 1.0 {
+            let geo = GeodesicConfig { size_first_region: true, ..self.cfg.geo.clone() };
+            let (sized, sized_models, sized_contrast) = self.run(input, wi, g, img_hash, &geo)?;
+            let (p_sized, p_out) =
+                (crate::quality::plausibility(&sized.mask), crate::quality::plausibility(&out.mask));
+            if p_sized > p_out || (p_sized == p_out && sized_contrast > SIZED_CONTRAST_GAIN * contrast) {
+                (out, models) = (sized, sized_models);
+            }
+        }
+        if let (true, Some(m)) = (self.cfg.reuse_models, models) {
+            self.models.insert((img_hash, out.mask.content_hash()), m);
+        }
+        Ok(out)
+    }
+}
+
+impl GrabCutSegmenter {
+    /// One segmentation with geodesic parameters `geo`: the mask (seeds imposed),
+    /// its quality and the colour models that produced it.
+    fn run(
+        &self,
+        input: &SegmentInput<'_>,
+        wi: &WorkImage,
+        g: &GeoGraph,
+        img_hash: u64,
+        geo: &GeodesicConfig,
+    ) -> Result<(SegmentOutput, Option<Models>, f64), SegmentError> {
         let (w, h) = (wi.w, wi.h);
-        let lab = init_labels(input, wi, g, &self.cfg)?;
+        let lab = init_labels(input, wi, g, &self.cfg, geo)?;
         let init_fg: Vec<u8> = lab.iter().map(|&v| u8::from(v == FGD || v == PR_FGD)).collect();
         let prior = match (self.cfg.reuse_models, input.prev_mask) {
             (true, Some(m)) => self.models.get((img_hash, m.content_hash())),
@@ -237,11 +278,20 @@ impl Segmenter for GrabCutSegmenter {
         };
         let (mut out, models) =
             coarse_cut(wi, &lab, &init_fg, self.cfg.crop_margin, self.cfg.iterations, prior.as_deref())?;
+        // The cut refines the initial region; it may not spill far beyond it (a colour
+        // model that learned some wall would otherwise take the whole wall).
+        let init_area = init_fg.iter().filter(|&&v| v != 0).count();
+        let reach = (GROWTH_SHARE * (init_area as f64).sqrt()).max(2.0) as u32;
+        let seeded: Vec<bool> = init_fg.iter().map(|&v| v != 0).collect();
+        for (o, near) in out.iter_mut().zip(crate::sizing::within(&seeded, w, h, reach)) {
+            *o &= u8::from(near);
+        }
         let pos: Vec<(u32, u32)> = input.seeds.iter().filter(|s| s.is_positive()).map(|s| wi.seed_xy(s)).collect();
         keep_components(&mut out, w, h, &pos);
         fill_small_holes(&mut out, w, h, (w * h / 400) as usize);
+        let contrast = crate::sizing::boundary_contrast(&out, wi);
         let agree = out.iter().zip(&init_fg).filter(|(a, b)| a == b).count() as f32 / out.len().max(1) as f32;
-        let mask = match (&models, self.cfg.refine_side) {
+        let mut mask = match (&models, self.cfg.refine_side) {
             (Some(models), side) if side > 0 => {
                 let hi = self.hi_cache.get_or((img_hash, side as u64), || {
                     let hi = WorkImage::build(input.image, side)?;
@@ -265,10 +315,9 @@ impl Segmenter for GrabCutSegmenter {
             }
             _ => wi.up_mask(&out)?,
         };
-        if let (true, Some(m)) = (self.cfg.reuse_models, models) {
-            self.models.insert((img_hash, mask.content_hash()), m);
-        }
-        Ok(SegmentOutput { mask, quality: agree })
+        impose_seeds(&mut mask, input.seeds);
+        let quality = agree.min(crate::quality::plausibility(&mask));
+        Ok((SegmentOutput { mask, quality }, models, contrast))
     }
 }
 

@@ -18,7 +18,7 @@ use opencv::prelude::*;
 
 use crate::error::SegmentError;
 use crate::types::{Roi, Seed};
-use crate::work::{WorkImage, fill_small_holes, keep_components, paint_disk};
+use crate::work::{WorkImage, fill_small_holes, keep_components};
 
 const BGD: u8 = imgproc::GC_BGD as u8;
 const FGD: u8 = imgproc::GC_FGD as u8;
@@ -99,7 +99,7 @@ pub fn refine_band(
         .collect();
     for s in seeds {
         let (x, y) = hi.seed_xy(s);
-        paint_disk(&mut lab, w, h, x, y, seed_radius, if s.is_positive() { FGD } else { BGD });
+        crate::sizing::paint_seed(&mut lab, hi, x, y, seed_radius, if s.is_positive() { FGD } else { BGD });
     }
     if let Some(r) = roi {
         for y in 0..h {

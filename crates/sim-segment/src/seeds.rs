@@ -4,6 +4,14 @@
 //! frame (`X^m = T_s^m X^s`, the HMCI session alignment of §4.4), then
 //! projected with `x = K distort([R|t] X)` (Eq. 3.2), `[R|t] = (T_c^m)^-1`.
 //! Every seed that cannot be used is reported, never silently dropped.
+//!
+//! Pixel convention (the one of `sim.v1.Point2`, for every pixel a request
+//! sends or a response returns): continuous coordinates, origin at the top-left
+//! corner of the image, x right, y down; pixel (column i, row j) covers
+//! `[i, i + 1) x [j, j + 1)` and its centre is `(i + 0.5, j + 0.5)`. Camera models
+//! (`sim-geometry`, OpenCV intrinsics) put integer coordinates at pixel centres,
+//! so a projected point `u` is the SIM pixel position `u + 0.5`
+//! ([`PIXEL_CENTRE`]). A seed at `(x, y)` uses pixel `(floor x, floor y)`.
 //! Error messages name the `SegmentRequest` fields they are about.
 
 use nalgebra::{Isometry3, Point2, Point3};
@@ -11,10 +19,19 @@ use sim_geometry::camera::PinholeCamera;
 
 use crate::types::{Roi, Seed};
 
+/// Offset from camera-model pixel coordinates (integer = pixel centre) to SIM
+/// pixel positions (integer = pixel corner): `sim = camera + PIXEL_CENTRE`.
+pub const PIXEL_CENTRE: f64 = 0.5;
+
+/// The SIM pixel position of the centre of pixel (x, y).
+pub fn pixel_centre(x: u32, y: u32) -> Point2<f64> {
+    Point2::new(f64::from(x) + PIXEL_CENTRE, f64::from(y) + PIXEL_CENTRE)
+}
+
 /// Where a seed is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SeedPosition {
-    /// Image pixel.
+    /// Image position in the SIM pixel convention (see the module docs).
     Pixel(Point2<f64>),
     /// 3D point in the seed frame (projected by a [`Projector`]).
     Point(Point3<f64>),
@@ -82,9 +99,11 @@ impl Projector {
         Self { camera, seed_to_map, map_to_camera: camera_to_map.inverse() }
     }
 
-    /// The pixel of a seed point, or None behind the camera.
+    /// The SIM pixel position (corner origin, see the module docs) of a seed
+    /// point, or None behind the camera.
     pub fn project(&self, x_s: &Point3<f64>) -> Option<Point2<f64>> {
-        self.camera.project(&(self.map_to_camera * (self.seed_to_map * *x_s)))
+        let u = self.camera.project(&(self.map_to_camera * (self.seed_to_map * *x_s)))?;
+        Some(Point2::new(u.x + PIXEL_CENTRE, u.y + PIXEL_CENTRE))
     }
 }
 
@@ -147,8 +166,8 @@ pub fn resolve(
             },
             (SeedPosition::Point(_), None) => return Err(SeedError::NoProjection),
         };
-        // Pixel (x, y) covers [x - 1/2, x + 1/2) x [y - 1/2, y + 1/2).
-        let (x, y) = (px.x.round(), px.y.round());
+        // Pixel (x, y) covers [x, x + 1) x [y, y + 1).
+        let (x, y) = (px.x.floor(), px.y.floor());
         if !(x >= 0.0 && y >= 0.0 && x < f64::from(w) && y < f64::from(h)) {
             reject(i, Rejection::OutsideImage, Some(px));
             continue;
@@ -183,13 +202,26 @@ mod tests {
         let x_s = Point3::new(1.3, -0.2, 2.0);
         let want = k.project(&(pose.inverse() * (align * x_s))).expect("in front");
         let got = proj.project(&x_s).expect("in front");
-        assert!((got - want).norm() < 1e-12);
+        assert!((got - want - nalgebra::Vector2::new(0.5, 0.5)).norm() < 1e-12);
         assert!(proj.project(&Point3::new(1.0, 0.0, -1.0)).is_none());
         let spec = [SeedSpec { positive: true, position: SeedPosition::Point(x_s) }];
         assert!(matches!(resolve(&spec, Some(&proj), 640, 480, None), Err(SeedError::CameraSize { .. })));
         assert_eq!(resolve(&spec, None, 320, 240, None).err(), Some(SeedError::NoProjection));
         let r = resolve(&spec, Some(&proj), 320, 240, None).expect("resolves");
         assert_eq!(r.seeds, vec![Seed::pos(want.x.round() as u32, want.y.round() as u32)]);
+    }
+
+    #[test]
+    fn sub_pixel_seeds_use_the_pixel_they_fall_in() {
+        let px = |x, y| SeedSpec { positive: true, position: SeedPosition::Pixel(Point2::new(x, y)) };
+        let r = resolve(&[px(455.5, 160.5), px(455.99, 160.0), px(455.0, 160.99), px(0.0, 0.0)], None, 640, 480, None)
+            .expect("resolves");
+        assert_eq!(r.seeds, vec![Seed::pos(455, 160), Seed::pos(455, 160), Seed::pos(455, 160), Seed::pos(0, 0)]);
+        assert_eq!(pixel_centre(455, 160), Point2::new(455.5, 160.5));
+        let e =
+            resolve(&[px(640.0, 10.0), px(-0.01, 10.0), px(639.99, 479.99)], None, 640, 480, None).expect("one left");
+        assert_eq!(e.rejected.len(), 2);
+        assert_eq!(e.seeds, vec![Seed::pos(639, 479)]);
     }
 
     #[test]

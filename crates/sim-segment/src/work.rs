@@ -150,6 +150,21 @@ pub fn paint_disk(map: &mut [u8], w: u32, h: u32, cx: u32, cy: u32, r: f32, valu
     }
 }
 
+/// Radius (full-resolution pixels) of the disk around every seed that a mask
+/// always labels as the seed says: seeds are hard constraints.
+pub const HARD_SEED_RADIUS_PX: f32 = 1.5;
+
+/// Labels the seed pixel and its [`HARD_SEED_RADIUS_PX`] disk as each seed says,
+/// in request order (a later seed wins where disks overlap).
+pub fn impose_seeds(mask: &mut Mask, seeds: &[Seed]) {
+    let (w, h) = (mask.width(), mask.height());
+    for s in seeds {
+        if s.x < w && s.y < h {
+            paint_disk(mask.data_mut(), w, h, s.x, s.y, HARD_SEED_RADIUS_PX, u8::from(s.is_positive()));
+        }
+    }
+}
+
 /// Keep only the 8-connected components of `bin` (0/1) that contain one of `keep` points.
 pub fn keep_components(bin: &mut [u8], w: u32, h: u32, keep: &[(u32, u32)]) {
     let n = bin.len();

@@ -4,7 +4,7 @@
 use nalgebra::{Point2, Point3};
 use sim_kit::convert::point3_to_pb;
 use sim_kit::names::AssetName;
-use sim_measure::{AreaMeasurement, AssetInfo, CrackMeasurement, plane_equation};
+use sim_measure::{AreaMeasurement, AssetInfo, CrackMeasurement, Plausibility, plane_equation};
 use sim_proto::v1 as pb;
 use sim_segment::Mode;
 use sim_segment::boundary::Region;
@@ -23,9 +23,16 @@ pub(crate) fn mode(m: pb::SegmentationMode) -> Mode {
     }
 }
 
-/// Pixel ring.
+/// A pixel ring in the SIM convention (`Point2`) as camera-model coordinates
+/// (integer = pixel centre), the ones rays are cast through.
 pub(crate) fn ring2(p: &pb::Polygon2) -> Vec<Point2<f64>> {
-    p.points.iter().map(|q| Point2::new(q.x, q.y)).collect()
+    p.points.iter().map(camera_px).collect()
+}
+
+/// A SIM pixel position (`Point2`, corner origin) as camera-model coordinates.
+pub(crate) fn camera_px(q: &pb::Point2) -> Point2<f64> {
+    let c = sim_segment::seeds::PIXEL_CENTRE;
+    Point2::new(q.x - c, q.y - c)
 }
 
 /// A map asset as `sim_measure::surface` sees it.
@@ -40,8 +47,11 @@ pub(crate) fn asset_info(a: &pb::MapAsset) -> AssetInfo {
     }
 }
 
+/// A boundary of mask pixels (through their centres, camera-model coordinates)
+/// in the SIM pixel convention (`Point2`: the centre of pixel (i, j) is (i + 0.5, j + 0.5)).
 fn polygon(points: &[(f64, f64)]) -> pb::Polygon2 {
-    pb::Polygon2 { points: points.iter().map(|&(x, y)| pb::Point2 { x, y }).collect() }
+    let c = sim_segment::seeds::PIXEL_CENTRE;
+    pb::Polygon2 { points: points.iter().map(|&(x, y)| pb::Point2 { x: x + c, y: y + c }).collect() }
 }
 
 pub(crate) fn region(r: &Region) -> pb::Region {
@@ -98,7 +108,26 @@ pub(crate) fn response(m: &AreaMeasurement, crack: Option<&CrackMeasurement>, fr
         }),
         annotation: None,
         surface_area_m2: m.surface_area_m2,
+        flags: Vec::new(),
+        flag_detail: String::new(),
+        annotation_withheld: false,
     }
+}
+
+/// The plausibility flags of a measurement on its response.
+pub(crate) fn flags(resp: &mut pb::MeasureResponse, p: &Plausibility) {
+    let mut f = Vec::new();
+    if p.not_one_surface {
+        f.push(pb::MeasureFlag::NotOneSurface as i32);
+    }
+    if p.covers_visible_surface {
+        f.push(pb::MeasureFlag::CoversVisibleSurface as i32);
+    }
+    if p.rays_missed {
+        f.push(pb::MeasureFlag::RaysMissed as i32);
+    }
+    resp.flags = f;
+    resp.flag_detail = p.detail.clone();
 }
 
 /// The annotation to store for a measurement: the request's fields plus the

@@ -93,7 +93,11 @@ pub(crate) fn compute(
         let _s =
             tracing::info_span!("segmentation.segment.backend", backend = seg.name(), width = w, height = h).entered();
         let input = SegmentInput { image: &image, seeds: &resolved.seeds, prev_mask: prev.as_ref(), roi, mode: r.mode };
-        seg.segment(&input)?
+        let mut out = seg.segment(&input)?;
+        // Every backend's answer honours every seed and says when it is implausible.
+        sim_segment::work::impose_seeds(&mut out.mask, &resolved.seeds);
+        out.quality = out.quality.min(sim_segment::quality::plausibility(&out.mask));
+        out
     };
     let tol = if r.simplify_tolerance_px > 0.0 { r.simplify_tolerance_px } else { DEFAULT_SIMPLIFY_TOLERANCE_PX };
     let regions = {
@@ -110,6 +114,11 @@ pub(crate) fn compute(
         rejected_seeds: resolved.rejected.iter().map(proto_conv::rejected).collect(),
         quality: f64::from(out.quality),
         backend: seg.name().to_string(),
-        seed_pixels: resolved.seeds.iter().map(|s| pb::Point2 { x: f64::from(s.x), y: f64::from(s.y) }).collect(),
+        seed_pixels: resolved
+            .seeds
+            .iter()
+            .map(|s| seeds::pixel_centre(s.x, s.y))
+            .map(|p| pb::Point2 { x: p.x, y: p.y })
+            .collect(),
     })
 }

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use sim_client::{MapStoreClient, Secret};
 use sim_geometry::bvh::Bvh;
 use sim_kit::principal::Verifier;
-use sim_measure::{AreaMeasurement, BvhCache, CrackMeasurement, MapSurfaces, PosedCamera};
+use sim_measure::{AreaMeasurement, BvhCache, CrackMeasurement, MapSurfaces, Plausibility, PosedCamera};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_server::SegmentationService;
 use tonic::{Request, Response, Status};
@@ -68,6 +68,7 @@ impl Segmentation {
 /// What one measurement produced, plus the frame its 3D points are in.
 struct Measured {
     area: AreaMeasurement,
+    plausibility: Plausibility,
     crack: Option<CrackMeasurement>,
     frame: String,
 }
@@ -95,6 +96,7 @@ fn compute(cache: &BvhCache, m: Measure, map: Option<map_surface::Loaded>, max_p
     };
     let cam = PosedCamera::new(m.camera, m.pose.iso);
     let area = sim_measure::measure_area(&bvh, &cam, &m.exterior, &m.holes)?;
+    let plausibility = sim_measure::plausible::check(&bvh, &cam, &m.exterior, &m.holes, &area);
     let crack = match m.crack_mask {
         Some(png) => {
             let mask = sim_measure::decode_mask(&png, m.camera.width, m.camera.height, max_pixels)?;
@@ -102,7 +104,7 @@ fn compute(cache: &BvhCache, m: Measure, map: Option<map_surface::Loaded>, max_p
         }
         None => None,
     };
-    Ok(Measured { area, crack, frame: m.pose.to_frame })
+    Ok(Measured { area, plausibility, crack, frame: m.pose.to_frame })
 }
 
 fn task_failed(what: &str, e: tokio::task::JoinError) -> Error {
@@ -161,6 +163,17 @@ impl SegmentationService for Segmentation {
             "measured"
         );
         let mut resp = proto_conv::response(area, crack, &measured.frame);
+        proto_conv::flags(&mut resp, &measured.plausibility);
+        if !measured.plausibility.plausible() {
+            tracing::info!(detail = %measured.plausibility.detail, "measurement flagged");
+        }
+        let target = match target {
+            Some(t) if !measured.plausibility.plausible() && !t.store_flagged => {
+                resp.annotation_withheld = true;
+                None
+            }
+            t => t,
+        };
         if let Some(t) = target {
             let store = self.store()?;
             let annotation = proto_conv::annotation(t.annotation, area, crack, &measured.frame);

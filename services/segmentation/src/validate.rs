@@ -140,6 +140,8 @@ pub(crate) struct AnnotationTarget {
     pub(crate) parent: InspectionName,
     pub(crate) annotation: pb::Annotation,
     pub(crate) request_id: String,
+    /// Store even a flagged measurement.
+    pub(crate) store_flagged: bool,
 }
 
 /// A validated `MeasureRequest`.
@@ -176,7 +178,7 @@ pub(crate) fn measure(r: pb::MeasureRequest, max_bytes: usize) -> Result<Measure
         .points
         .iter()
         .enumerate()
-        .map(|(i, p)| finite2(&format!("boundary.points[{i}]"), p))
+        .map(|(i, p)| finite2(&format!("boundary.points[{i}]"), p).map(|_| proto_conv::camera_px(p)))
         .collect::<Result<Vec<_>, _>>()?;
     if (2.0 * shoelace_area(&exterior)).abs() < 1e-9 {
         return Err(invalid("boundary: the points are collinear (zero area)"));
@@ -198,7 +200,12 @@ pub(crate) fn measure(r: pb::MeasureRequest, max_bytes: usize) -> Result<Measure
         {
             return Err(invalid("annotation_parent: must be in the same site as map"));
         }
-        Some(AnnotationTarget { parent, annotation: r.annotation.unwrap_or_default(), request_id: r.request_id })
+        Some(AnnotationTarget {
+            parent,
+            annotation: r.annotation.unwrap_or_default(),
+            request_id: r.request_id,
+            store_flagged: r.store_flagged,
+        })
     };
     let crack_mask = if kind == pb::MeasureKind::Crack {
         let img = encoded("mask", r.mask, max_bytes)?;

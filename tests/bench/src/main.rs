@@ -4,13 +4,14 @@
 //! ```text
 //! sim-bench localization --dataset DIR [--features orb|sift|xfeat]
 //! sim-bench localization --focal-error
-//! sim-bench segmentation --dataset DIR [--backend NAME]
+//! sim-bench segmentation (--dataset DIR | --rendered-defects) [--backend NAME] [--also NAME..]
 //! sim-bench session --participants N --sessions S --hz H --seconds T
 //! ```
 
 mod localization;
 mod localization_focal;
 mod segmentation;
+mod segmentation_defects;
 mod session;
 
 use clap::{Parser, Subcommand};

@@ -1,10 +1,14 @@
-//! `sim-bench segmentation --dataset DIR [--backend NAME] [--mode region|thin]`:
+//! `sim-bench segmentation (--dataset DIR | --rendered-defects) [--backend NAME] [--also NAME..] [--mode region|thin]`:
 //! the standard click protocol ([`sim_segment::eval`]: first click at the object's
 //! interior point farthest from its boundary, each next click at the interior point
 //! farthest from the boundary of the largest error region, up to 20 clicks) through
 //! the real service path. The segmentation gRPC server runs in-process on
 //! 127.0.0.1:0; every round is one signed `Segment` call with the image PNG, all
-//! clicks so far and the previous round's mask PNG. The last line is one JSON object;
+//! clicks so far (pixel centres, `x + 0.5`, the proto's pixel convention) and the
+//! previous round's mask PNG, as clients send them. `--rendered-defects` runs the
+//! rendered small-defect set ([`crate::segmentation_defects`]) instead of a dataset
+//! directory; `--also` runs more backends on the same set in the same process
+//! (e.g. the plain GrabCut baseline). The last line is one JSON object;
 //! `ms_per_click` is wall time per round trip, `cpu_ms_per_click` the on-CPU time
 //! of the whole process (client and server threads) per round trip, which a
 //! loaded machine does not inflate.
@@ -18,7 +22,7 @@ use sim_kit::CancellationToken;
 use sim_kit::principal::{Principal, Role, Verifier};
 use sim_proto::v1 as pb;
 use sim_proto::v1::segmentation_service_client::SegmentationServiceClient;
-use sim_segment::eval::{EvalConfig, run_with};
+use sim_segment::eval::{EvalConfig, run_pairs, run_with};
 use sim_segment::{Image, Mode, SegmentError, SegmentInput, SegmentOutput, Segmenter, codec};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
@@ -29,8 +33,14 @@ const SECRET: &[u8] = b"sim-bench-segmentation-secret";
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Dataset directory with `images/` and `masks/` (matched by file stem).
-    #[arg(long)]
-    pub dataset: PathBuf,
+    #[arg(long, required_unless_present = "rendered_defects")]
+    pub dataset: Option<PathBuf>,
+    /// The rendered small-defect set (0.2-5 % of a 640x480 frame at 1-7.5 m) instead of a dataset.
+    #[arg(long, conflicts_with = "dataset")]
+    pub rendered_defects: bool,
+    /// More backends to run on the same set after `--backend`, e.g. `grabcut` (the baseline).
+    #[arg(long, num_args = 1..)]
+    pub also: Vec<String>,
     /// Backend name sent in every request (empty = the server default).
     #[arg(long, default_value = "")]
     pub backend: String,
@@ -109,7 +119,7 @@ impl Segmenter for GrpcSegmenter {
         let png = |data| Some(pb::EncodedImage { encoding: pb::ImageEncoding::Png as i32, data });
         let seeds = input.seeds.iter().map(|s| {
             let label = if s.is_positive() { pb::SeedLabel::Positive } else { pb::SeedLabel::Negative };
-            let p = pb::Point2 { x: f64::from(s.x), y: f64::from(s.y) };
+            let p = pb::Point2 { x: f64::from(s.x) + 0.5, y: f64::from(s.y) + 0.5 };
             pb::Seed { label: label as i32, position: Some(pb::seed::Position::Pixel(p)) }
         });
         let mode = match input.mode {
@@ -154,47 +164,74 @@ pub async fn run(args: Args) -> anyhow::Result<()> {
     let client = SegmentationServiceClient::with_interceptor(channel, Sign::new(p, SECRET))
         .max_decoding_message_size(config.server.max_message_bytes)
         .max_encoding_message_size(config.server.max_message_bytes);
-    let name = if args.backend.is_empty() { config.backend.clone() } else { args.backend.clone() };
-    let seg = Arc::new(GrpcSegmenter {
-        client,
-        handle: tokio::runtime::Handle::current(),
-        backend: args.backend.clone(),
-        name,
-        png: Mutex::new(None),
-        cpu_ns: AtomicU64::new(0),
-        calls: AtomicU64::new(0),
-    });
-    let counters = seg.clone();
-    let cfg = EvalConfig { max_clicks: args.max_clicks, mode, limit: args.limit, ..EvalConfig::default() };
-    let dataset = args.dataset.clone();
-    let report = tokio::task::spawn_blocking(move || run_with(&dataset, seg.as_ref(), &cfg)).await??;
-    let calls = counters.calls.load(Ordering::Relaxed).max(1);
-    let cpu_ms = counters.cpu_ns.load(Ordering::Relaxed) as f64 / calls as f64 / 1e6;
+    let rendered = if args.rendered_defects {
+        let t = std::time::Instant::now();
+        let set = tokio::task::spawn_blocking(crate::segmentation_defects::rendered_set).await??;
+        println!("rendered {} defect views in {:.1} s", set.len(), t.elapsed().as_secs_f64());
+        Some(Arc::new(set))
+    } else {
+        None
+    };
+    let mut runs = Vec::new();
+    for backend in std::iter::once(&args.backend).chain(&args.also) {
+        let name = if backend.is_empty() { config.backend.clone() } else { backend.clone() };
+        let seg = Arc::new(GrpcSegmenter {
+            client: client.clone(),
+            handle: tokio::runtime::Handle::current(),
+            backend: backend.clone(),
+            name,
+            png: Mutex::new(None),
+            cpu_ns: AtomicU64::new(0),
+            calls: AtomicU64::new(0),
+        });
+        let counters = seg.clone();
+        let cfg = EvalConfig { max_clicks: args.max_clicks, mode, limit: args.limit, ..EvalConfig::default() };
+        let (dataset, set) = (args.dataset.clone(), rendered.clone());
+        let report = tokio::task::spawn_blocking(move || match (set, dataset) {
+            (Some(set), _) => {
+                let pairs = set.iter().map(|(n, i, m)| Ok((n.clone(), i.clone(), m.clone())));
+                run_pairs("rendered-defects", pairs, seg.as_ref(), &cfg)
+            }
+            (None, Some(d)) => run_with(&d, seg.as_ref(), &cfg),
+            (None, None) => Err(SegmentError::BadImage("no dataset".into())),
+        })
+        .await??;
+        let calls = counters.calls.load(Ordering::Relaxed).max(1);
+        let cpu_ms = counters.cpu_ns.load(Ordering::Relaxed) as f64 / calls as f64 / 1e6;
+        for r in &report.per_image {
+            println!(
+                "{:<22} noc90={:>2} iou@1={:.3} iou@5={:.3}",
+                r.name,
+                r.noc90,
+                r.ious.first().copied().unwrap_or(0.0),
+                r.ious.get(4).or(r.ious.last()).copied().unwrap_or(0.0)
+            );
+        }
+        let curve = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+        println!("backend={} dataset={} mode={} miou@1={:.4}", report.backend, report.dataset, args.mode, report.miou1);
+        println!("iou per click: {}", curve(&report.miou_curve));
+        println!("boundary F ({} px) per click: {}", report.config.bf_tol, curve(&report.bf_curve));
+        let line = serde_json::json!({
+            "backend": report.backend,
+            "dataset": report.dataset,
+            "images": report.images,
+            "noc85": report.noc85,
+            "noc90": report.noc90,
+            "miou_at_1": report.miou1,
+            "miou_at_5": report.miou5,
+            "area_ratio_at_5": report.area_ratio5,
+            "boundary_f_at_5": report.bf5,
+            "ms_per_click": report.ms_per_click,
+            "cpu_ms_per_click": cpu_ms,
+            "calls": calls,
+        });
+        println!("{line}");
+        runs.push(line);
+    }
     shutdown.cancel();
     let _ = serving.await;
-    for r in &report.per_image {
-        println!(
-            "{:<16} noc90={:>2} iou@5={:.3}",
-            r.name,
-            r.noc90,
-            r.ious.get(4).or(r.ious.last()).copied().unwrap_or(0.0)
-        );
+    if runs.len() > 1 {
+        println!("{}", serde_json::json!({ "runs": runs }));
     }
-    let curve = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
-    println!("backend={} dataset={} mode={} miou@1={:.4}", report.backend, report.dataset, args.mode, report.miou1);
-    println!("iou per click: {}", curve(&report.miou_curve));
-    println!("boundary F ({} px) per click: {}", report.config.bf_tol, curve(&report.bf_curve));
-    let line = serde_json::json!({
-        "images": report.images,
-        "noc85": report.noc85,
-        "noc90": report.noc90,
-        "miou_at_5": report.miou5,
-        "area_ratio_at_5": report.area_ratio5,
-        "boundary_f_at_5": report.bf5,
-        "ms_per_click": report.ms_per_click,
-        "cpu_ms_per_click": cpu_ms,
-        "calls": calls,
-    });
-    println!("{line}");
     Ok(())
 }

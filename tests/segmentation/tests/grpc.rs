@@ -45,6 +45,7 @@ macro_rules! unimplemented_rpcs {
 #[tonic::async_trait]
 impl MapStoreService for FakeStore {
     type DownloadMapAssetStream = futures::stream::Empty<Result<pb::DownloadMapAssetResponse, Status>>;
+    type DownloadInspectionExportStream = futures::stream::Empty<Result<pb::DownloadInspectionExportResponse, Status>>;
 
     async fn create_annotation(
         &self,
@@ -73,6 +74,12 @@ impl MapStoreService for FakeStore {
     ) -> Result<Response<Self::DownloadMapAssetStream>, Status> {
         Err(Status::unimplemented("download"))
     }
+    async fn download_inspection_export(
+        &self,
+        _r: Request<pb::DownloadInspectionExportRequest>,
+    ) -> Result<Response<Self::DownloadInspectionExportStream>, Status> {
+        Err(Status::unimplemented("export"))
+    }
     unimplemented_rpcs! {
         create_site: CreateSiteRequest => Site; get_site: GetSiteRequest => Site;
         list_sites: ListSitesRequest => ListSitesResponse; update_site: UpdateSiteRequest => Site;
@@ -94,6 +101,8 @@ impl MapStoreService for FakeStore {
         update_annotation: UpdateAnnotationRequest => Annotation; delete_annotation: DeleteAnnotationRequest => DeleteAnnotationResponse;
         create_alignment: CreateAlignmentRequest => Alignment; get_alignment: GetAlignmentRequest => Alignment;
         list_alignments: ListAlignmentsRequest => ListAlignmentsResponse;
+        get_inspection_changes: GetInspectionChangesRequest => InspectionChanges;
+        get_element_history: GetElementHistoryRequest => ElementHistory;
     }
 }
 
@@ -137,9 +146,10 @@ impl Harness {
 fn request() -> pb::MeasureRequest {
     let pt = |x: f64, y: f64| pb::Point2 { x, y };
     pb::MeasureRequest {
-        // 100 px at 2 m with f = 500 px is 0.4 m: area 0.16 m².
+        // 100 px at 2 m with f = 500 px is 0.4 m: area 0.16 m². Point2 (270.5, 190.5)
+        // is the centre of pixel (270, 190), OpenCV pixel (270, 190): 50 px left of cx.
         boundary: Some(pb::Polygon2 {
-            points: vec![pt(270.0, 190.0), pt(370.0, 190.0), pt(370.0, 290.0), pt(270.0, 290.0)],
+            points: vec![pt(270.5, 190.5), pt(370.5, 190.5), pt(370.5, 290.5), pt(270.5, 290.5)],
         }),
         camera: Some(pb::PinholeIntrinsics {
             fx: 500.0,
@@ -246,5 +256,82 @@ async fn measure_stores_the_annotation_as_the_caller() {
     let created = h.store.created.lock().unwrap_or_else(|e| e.into_inner()).clone();
     assert_eq!(created.len(), 1);
     assert_eq!((created[0].1.parent.as_str(), created[0].1.request_id.as_str()), ("sites/s1/inspections/i1", "req-42"));
+    h.shutdown.cancel();
+}
+
+#[tokio::test]
+async fn measure_casts_sub_pixel_boundaries_exactly() {
+    let h = Harness::start().await;
+    let mut c = h.client(&["s1"]);
+    // Corners on the wall z = 2; OpenCV pixel u = cx + f x / z, sent as Point2 u + 0.5.
+    let corners = [(-0.1234, -0.0987), (0.1111, -0.0987), (0.1111, 0.0765), (-0.1234, 0.0765)];
+    let mut r = request();
+    r.boundary = Some(pb::Polygon2 {
+        points: corners
+            .iter()
+            .map(|&(x, y)| pb::Point2 { x: 320.0 + 500.0 * x / 2.0 + 0.5, y: 240.0 + 500.0 * y / 2.0 + 0.5 })
+            .collect(),
+    });
+    let resp = c.measure(r).await.expect("measure").into_inner();
+    let ring = resp.boundary.and_then(|b| b.exterior).expect("ring").points;
+    for (p, &(x, y)) in ring.iter().zip(&corners) {
+        let err = ((p.x - x).powi(2) + (p.y - y).powi(2) + (p.z - 2.0).powi(2)).sqrt();
+        assert!(err < 1e-9, "{p:?} vs ({x}, {y}, 2): {err:.2e} m");
+    }
+    assert!(resp.flags.is_empty(), "{:?}: {}", resp.flags, resp.flag_detail);
+    h.shutdown.cancel();
+}
+
+#[tokio::test]
+async fn measure_flags_nonsense_and_withholds_the_annotation() {
+    let h = Harness::start().await;
+    let mut c = h.client(&["s1"]);
+    let pt = |x: f64, y: f64| pb::Point2 { x, y };
+    // A boundary over 90 % of a view filled by the wall: a spilled mask, not a defect.
+    let mut r = request();
+    r.boundary =
+        Some(pb::Polygon2 { points: vec![pt(10.0, 10.0), pt(630.0, 10.0), pt(630.0, 470.0), pt(10.0, 470.0)] });
+    r.annotation_parent = "sites/s1/inspections/i1".into();
+    let resp = c.measure(r.clone()).await.expect("measure").into_inner();
+    assert_eq!(resp.flags, vec![pb::MeasureFlag::CoversVisibleSurface as i32], "{}", resp.flag_detail);
+    assert!(resp.flag_detail.contains("of the surface visible"), "{}", resp.flag_detail);
+    assert!(resp.annotation_withheld && resp.annotation.is_none());
+    assert!(h.store.created.lock().unwrap_or_else(|e| e.into_inner()).is_empty(), "nothing stored");
+    // The caller insists: stored, still flagged.
+    r.store_flagged = true;
+    let resp = c.measure(r).await.expect("measure").into_inner();
+    assert!(!resp.annotation_withheld && resp.annotation.is_some());
+    assert_eq!(resp.flags, vec![pb::MeasureFlag::CoversVisibleSurface as i32]);
+    assert_eq!(h.store.created.lock().unwrap_or_else(|e| e.into_inner()).len(), 1);
+    // A boundary across a 1 m step (wall z = 2 left of x = 0, z = 3 right of it): not one surface.
+    let mut r = request();
+    r.surface = Some(pb::measure_request::Surface::Mesh(pb::Mesh {
+        frame: "m_q".into(),
+        vertices: vec![
+            -2.0, -2.0, 2.0, 0.0, -2.0, 2.0, 0.0, 2.0, 2.0, -2.0, 2.0, 2.0, // left, z = 2
+            0.0, -2.0, 3.0, 3.0, -2.0, 3.0, 3.0, 2.0, 3.0, 0.0, 2.0, 3.0, // right, z = 3
+        ],
+        indices: vec![0, 1, 2, 0, 2, 3, 4, 5, 6, 4, 6, 7],
+    }));
+    // The square's edges sampled every 10 px, so the step shows in the boundary.
+    let mut ring = Vec::new();
+    for k in 0..10 {
+        ring.push(pt(270.5 + 10.0 * f64::from(k), 190.5));
+    }
+    for k in 0..10 {
+        ring.push(pt(370.5, 190.5 + 10.0 * f64::from(k)));
+    }
+    for k in 0..10 {
+        ring.push(pt(370.5 - 10.0 * f64::from(k), 290.5));
+    }
+    for k in 0..10 {
+        ring.push(pt(270.5, 290.5 - 10.0 * f64::from(k)));
+    }
+    r.boundary = Some(pb::Polygon2 { points: ring });
+    let resp = c.measure(r).await.expect("measure").into_inner();
+    assert!(resp.flags.contains(&(pb::MeasureFlag::NotOneSurface as i32)), "{:?} {}", resp.flags, resp.flag_detail);
+    // The plain 0.16 m² square is not flagged.
+    let resp = c.measure(request()).await.expect("measure").into_inner();
+    assert!(resp.flags.is_empty() && resp.flag_detail.is_empty(), "{:?} {}", resp.flags, resp.flag_detail);
     h.shutdown.cancel();
 }

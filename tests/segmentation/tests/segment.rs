@@ -153,13 +153,14 @@ async fn three_d_seeds_and_the_hmci_alignment() {
     ]);
     req.projection = projection(None);
     let r = c.segment(req).await.expect("segment").into_inner();
-    assert_eq!(r.seed_pixels, vec![pb::Point2 { x: 80.0, y: 60.0 }]);
+    // OpenCV pixel (80, 60) is the centre of pixel (80, 60): Point2 (80.5, 60.5).
+    assert_eq!(r.seed_pixels, vec![pb::Point2 { x: 80.5, y: 60.5 }]);
     let reasons: Vec<_> = r.rejected_seeds.iter().map(|s| (s.index, s.reason, s.pixel)).collect();
     assert_eq!(
         reasons,
         vec![
             (1, pb::SeedRejection::BehindCamera as i32, None),
-            (2, pb::SeedRejection::OutsideImage as i32, Some(pb::Point2 { x: 480.0, y: 60.0 })),
+            (2, pb::SeedRejection::OutsideImage as i32, Some(pb::Point2 { x: 480.5, y: 60.5 })),
         ]
     );
     let mask = decode_mask_png(&r.mask.as_ref().expect("mask").data).expect("mask png");
@@ -169,7 +170,7 @@ async fn three_d_seeds_and_the_hmci_alignment() {
     let mut req = disk_request(vec![point_seed(0.5, 0.0, 2.0, true), point_seed(0.5, 0.5, 2.0, true)]);
     req.projection = projection(Some(align.clone()));
     let r = c.segment(req).await.expect("hmci").into_inner();
-    assert_eq!(r.seed_pixels, vec![pb::Point2 { x: 80.0, y: 60.0 }, pb::Point2 { x: 80.0, y: 85.0 }]);
+    assert_eq!(r.seed_pixels, vec![pb::Point2 { x: 80.5, y: 60.5 }, pb::Point2 { x: 80.5, y: 85.5 }]);
     // The alignment must end in the camera's map frame.
     let mut req = disk_request(vec![point_seed(0.5, 0.0, 2.0, true)]);
     req.projection = projection(Some(rigid_to_pb("m_q", "m_x", &Isometry3::identity())));
