@@ -101,13 +101,42 @@ fn layers(name: &'static str, limit: Arc<Semaphore>) -> Layers {
     tower::ServiceBuilder::new()
         // 1. one span per RPC, named after the service family, with the method
         //    path as a field; status and latency are logged on completion.
-        .layer(tower_http::trace::TraceLayer::new_for_grpc().make_span_with(RpcSpan(name)))
+        //    Only server faults count as failures (logged at ERROR); a client's
+        //    mistake is logged at INFO by `service_error::into_status`.
+        .layer(
+            tower_http::trace::TraceLayer::new(tower_http::classify::SharedClassifier::new(classifier()))
+                .make_span_with(RpcSpan(name)),
+        )
         // 2. over-limit messages: tonic says OUT_OF_RANGE, the API says
         //    RESOURCE_EXHAUSTED.
         .layer(ResourceExhaustedLayer)
         // 3. a global bound on requests in flight, so overload queues at the
         //    edge instead of exhausting memory or database connections.
         .layer(tower::limit::GlobalConcurrencyLimitLayer::with_semaphore(limit))
+}
+
+/// gRPC codes that are the client's doing: not failures of the server.
+pub const CLIENT_CODES: [tower_http::classify::GrpcCode; 11] = {
+    use tower_http::classify::GrpcCode as G;
+    [
+        G::Cancelled,
+        G::InvalidArgument,
+        G::NotFound,
+        G::AlreadyExists,
+        G::PermissionDenied,
+        G::ResourceExhausted,
+        G::FailedPrecondition,
+        G::Aborted,
+        G::OutOfRange,
+        G::Unimplemented,
+        G::Unauthenticated,
+    ]
+};
+
+/// The trace layer's classifier: failures are the server's faults only
+/// (UNKNOWN, DEADLINE_EXCEEDED, INTERNAL, UNAVAILABLE, DATA_LOSS).
+fn classifier() -> tower_http::classify::GrpcErrorsAsFailures {
+    CLIENT_CODES.into_iter().fold(tower_http::classify::GrpcErrorsAsFailures::new(), |c, code| c.with_success(code))
 }
 
 type HealthSvc = tonic_health::pb::health_server::HealthServer<tonic_health::server::HealthService>;
@@ -287,4 +316,26 @@ fn incoming(listener: tokio::net::TcpListener) -> tonic::transport::server::TcpI
     tonic::transport::server::TcpIncoming::from(listener)
         .with_nodelay(Some(true))
         .with_keepalive(Some(Duration::from_secs(60)))
+}
+
+#[cfg(test)]
+mod tests {
+    use tower_http::classify::{ClassifiedResponse, ClassifyResponse as _};
+
+    fn failed(code: i32) -> bool {
+        let mut resp = http::Response::new(());
+        resp.headers_mut().insert("grpc-status", code.to_string().parse().expect("ascii"));
+        matches!(super::classifier().classify_response(&resp), ClassifiedResponse::Ready(Err(_)))
+    }
+
+    #[test]
+    fn only_server_faults_are_failures() {
+        // Issue 13, finding 9: every client error was logged at ERROR.
+        for client in [tonic::Code::InvalidArgument, tonic::Code::Unauthenticated, tonic::Code::NotFound] {
+            assert!(!failed(client as i32), "{client:?}");
+        }
+        for fault in [tonic::Code::Internal, tonic::Code::Unavailable, tonic::Code::Unknown] {
+            assert!(failed(fault as i32), "{fault:?}");
+        }
+    }
 }

@@ -66,7 +66,9 @@ pub fn into_status<E: ServiceError + ?Sized>(e: &E) -> Status {
     match code {
         Code::Internal | Code::Unknown | Code::DataLoss => tracing::error!(error = %e, "rpc.internal"),
         Code::Unavailable => tracing::warn!(error = %e, "rpc.unavailable"),
-        _ => {}
+        Code::Ok => {}
+        // A client's mistake: INFO with its code (issue 13, finding 9).
+        _ => tracing::info!(code = ?code, error = %message, "rpc.client_error"),
     }
     let mut status = Status::new(code, message);
     if let Some(v) = e.details().current_version
