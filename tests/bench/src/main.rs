@@ -6,8 +6,10 @@
 //! sim-bench localization --focal-error
 //! sim-bench segmentation (--dataset DIR | --rendered-defects) [--backend NAME] [--also NAME..]
 //! sim-bench session --participants N --sessions S --hz H --seconds T
+//! sim-bench asset [--annotations 100000] [--compare 10000]
 //! ```
 
+mod asset;
 mod localization;
 mod localization_focal;
 mod segmentation;
@@ -31,6 +33,8 @@ enum Command {
     Segmentation(segmentation::Args),
     /// Pose and annotation fan-out through real Join streams.
     Session(session::Args),
+    /// Asset-manager reads: export of a huge inspection, compare of two large ones.
+    Asset(asset::Args),
 }
 
 /// mimalloc instead of glibc malloc: gRPC streaming allocates many small
@@ -45,5 +49,6 @@ async fn main() -> anyhow::Result<()> {
         Command::Localization(a) => localization::run(a).await,
         Command::Segmentation(a) => segmentation::run(a).await,
         Command::Session(a) => session::run(a).await,
+        Command::Asset(a) => asset::run(a).await,
     }
 }
