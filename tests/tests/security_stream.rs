@@ -183,7 +183,7 @@ async fn every_stream_operation_follows_the_policy_by_role() {
     world(&sb, ROLES.len() + 1).await;
     // An annotation to update; a robot to target.
     let robot_tok = sb.token(pb::Role::Robot, &[SITE]).await;
-    let _robot = join(
+    let robot = join(
         &sb,
         &robot_tok,
         hello(INSPECTION, pb::ParticipantKind::Robot, "robot-0", "m_5", &format!("sites/{SITE}/alignments/a-5")),
@@ -230,6 +230,7 @@ async fn every_stream_operation_follows_the_policy_by_role() {
         .into_inner();
     let manager = format!("p-{}", ROLES.iter().position(|r| *r == Role::AssetManager).unwrap());
     assert!(listed.annotations.iter().all(|a| !a.author.contains(&manager)), "{listed:?}");
+    drop(robot); // open streams would hold the shutdown for its grace period
     sb.stop().await;
 }
 
@@ -285,7 +286,7 @@ async fn a_read_only_role_cannot_write_through_a_session_whatever_its_kind() {
     let mut rx = SessionServiceClient::new(sb.channel.clone()).join(authed(&am, out)).await.unwrap().into_inner();
     let first = tokio::time::timeout(Duration::from_secs(10), rx.message()).await.unwrap().unwrap().unwrap();
     assert!(matches!(&first.message, Some(Out::Error(e)) if e.code == Code::PermissionDenied as i32), "{first:?}");
-    drop(tx);
+    drop((tx, rx, robot, vr));
     sb.stop().await;
 }
 
