@@ -96,7 +96,7 @@ pub fn render_defect(spec: &DefectSpec) -> Result<DefectView, SceneError> {
     if !(spec.distance_m > 0.2 && spec.fraction > 0.0 && spec.fraction < 0.5) {
         return Err(SceneError::invalid("defect spec: distance > 0.2 m and fraction in (0, 0.5)"));
     }
-    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0xDEFE_C7);
+    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x00DE_FEC7);
     let mut b = SceneBuilder::new();
     let t_wall = b.add_texture(procedural::concrete(spec.seed, 512));
     let t_ground = b.add_texture(Texture::procedural(spec.seed + 3));

@@ -245,8 +245,7 @@ impl Segmenter for GrabCutSegmenter {
         if input.prev_mask.is_none() && crate::quality::plausibility(&out.mask) < 1.0 {
             let geo = GeodesicConfig { size_first_region: true, ..self.cfg.geo.clone() };
             let (sized, sized_models, sized_contrast) = self.run(input, wi, g, img_hash, &geo)?;
-            let (p_sized, p_out) =
-                (crate::quality::plausibility(&sized.mask), crate::quality::plausibility(&out.mask));
+            let (p_sized, p_out) = (crate::quality::plausibility(&sized.mask), crate::quality::plausibility(&out.mask));
             if p_sized > p_out || (p_sized == p_out && sized_contrast > SIZED_CONTRAST_GAIN * contrast) {
                 (out, models) = (sized, sized_models);
             }

@@ -37,8 +37,8 @@ struct Sums {
 impl Sums {
     fn add(&mut self, c: &[f32; 3]) {
         self.n += 1.0;
-        for k in 0..3 {
-            self.s[k] += f64::from(c[k]);
+        for (s, v) in self.s.iter_mut().zip(c) {
+            *s += f64::from(*v);
         }
         self.s2 += c.iter().map(|v| f64::from(*v) * f64::from(*v)).sum::<f64>();
     }

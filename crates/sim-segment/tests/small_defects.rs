@@ -96,10 +96,10 @@ fn adding_a_correct_seed_never_makes_the_mask_much_worse() {
         assert!(seeds.len() >= 3, "{s:?}: {seeds:?}");
         let n = seeds.len();
         let mut by_subset = vec![0.0; 1 << n];
-        for bits in 1..(1usize << n) {
+        for (bits, slot) in by_subset.iter_mut().enumerate().skip(1) {
             let sub: Vec<Seed> = (0..n).filter(|k| bits >> k & 1 == 1).map(|k| seeds[k]).collect();
             let r = seg.segment(&SegmentInput::new(&img, &sub)).expect("segment");
-            by_subset[bits] = iou(&r.mask, &gt);
+            *slot = iou(&r.mask, &gt);
         }
         for bits in 1..(1usize << n) {
             for k in (0..n).filter(|k| bits >> k & 1 == 0) {
