@@ -161,13 +161,26 @@ async fn simctl_against_the_stack() {
     annotate(&sb, &admin, "y2", "b2", pb::DefectType::Corrosion, 6.0, 0.05).await;
     // ... and recorded with simctl (the demo's way).
     let made = ctl.json(&[
-        "annotations", "create", "sites/b/inspections/y1", "--id", "a3", "--type", "exposed-rebar", "--element",
-        "sites/b/structures/bridge/elements/pier-1", "--boundary", "9,0,0;9.1,0,0;9.1,0,0.1", "--cs", "3",
-        "--area", "0.005",
+        "annotations",
+        "create",
+        "sites/b/inspections/y1",
+        "--id",
+        "a3",
+        "--type",
+        "exposed-rebar",
+        "--element",
+        "sites/b/structures/bridge/elements/pier-1",
+        "--boundary",
+        "9,0,0;9.1,0,0;9.1,0,0.1",
+        "--cs",
+        "3",
+        "--area",
+        "0.005",
     ]);
     assert_eq!(made["name"], "sites/b/inspections/y1/annotations/a3");
     assert_eq!(made["geometry"]["boundary"]["exterior"][1], serde_json::json!([9.1, 0.0, 0.0]));
-    let point = ctl.json(&["annotations", "create", "sites/b/inspections/y1", "--type", "other", "--point", "-1,0,0.5"]);
+    let point =
+        ctl.json(&["annotations", "create", "sites/b/inspections/y1", "--type", "other", "--point", "-1,0,0.5"]);
     assert_eq!(point["geometry"]["point"], serde_json::json!([-1.0, 0.0, 0.5]));
     let e = ctl.fails(2, &["annotations", "create", "sites/b/inspections/y1", "--type", "other", "--point", "1,2"]);
     assert!(e.contains("--point"), "{e}");
