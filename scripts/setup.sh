@@ -21,7 +21,7 @@ as_root() {
 install_packages() {
     local want=(pkg-config libopencv-dev clang libclang-dev protobuf-compiler libprotobuf-dev
         "postgresql-${PG_MAJOR}" "postgresql-${PG_MAJOR}-postgis-3" postgresql-client
-        nats-server docker-compose python3-pip unzip curl)
+        nats-server docker-compose python3-pip unzip curl libxml2-utils)
     local missing=()
     for p in "${want[@]}"; do
         dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
