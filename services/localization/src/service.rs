@@ -69,7 +69,16 @@ impl Localization {
         store: Arc<MapStore>,
         sessions: Sessions,
     ) -> Self {
-        Self { verifier, max_bytes, engine, store, indexes: Arc::default(), sessions, xfeat_matcher: Matcher::Auto, warm_maps: true }
+        Self {
+            verifier,
+            max_bytes,
+            engine,
+            store,
+            indexes: Arc::default(),
+            sessions,
+            xfeat_matcher: Matcher::Auto,
+            warm_maps: true,
+        }
     }
 
     pub fn with_xfeat_matcher(self, xfeat_matcher: Matcher) -> Self {

@@ -31,8 +31,11 @@ fn camera(w: u32, h: u32, hfov: f64) -> sim_data::tum::Camera {
     sim_data::tum::Camera::from_hfov(w, h, hfov)
 }
 
+/// Camera poses in the world frame.
+type Poses = Vec<Isometry3<f64>>;
+
 /// `(anchor poses, query poses)` of a set.
-fn set(name: &str) -> anyhow::Result<(Vec<Isometry3<f64>>, Vec<Isometry3<f64>>)> {
+fn set(name: &str) -> anyhow::Result<(Poses, Poses)> {
     let up = Vector3::z();
     let at = |e: [f64; 3], t: [f64; 3]| {
         look_at(&Point3::from(e), &Point3::from(t), &up).ok_or_else(|| anyhow::anyhow!("look_at {e:?}"))

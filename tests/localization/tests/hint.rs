@@ -58,9 +58,8 @@ async fn a_hint_near_the_surface_keeps_anchors_whose_camera_stood_farther_away()
     // A second anchor of the abutment's front face (x = 0, facing +x), then a
     // hint behind that wall: the wall anchor shows surfaces facing away from
     // it, the pier anchor's points are out of reach; the message names both.
-    let look = |x: f64, y: f64| {
-        sim_scene::look_at(&Point3::new(x, y, 1.5), &Point3::new(0.0, y, 1.5), &Vector3::z()).unwrap()
-    };
+    let look =
+        |x: f64, y: f64| sim_scene::look_at(&Point3::new(x, y, 1.5), &Point3::new(0.0, y, 1.5), &Vector3::z()).unwrap();
     let req = pb::CreateAnchorRequest {
         parent: s.map.clone(),
         anchor_id: "w0".into(),

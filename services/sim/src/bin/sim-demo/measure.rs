@@ -40,7 +40,7 @@ pub async fn run(channel: Channel, tok: &str, inspection: &str) -> anyhow::Resul
     let c = px(&centre).ok_or_else(|| anyhow::anyhow!("region centre not visible"))?;
     let seed = |p: Point2<f64>, label: pb::SeedLabel| pb::Seed {
         label: label as i32,
-        position: Some(pb::seed::Position::Pixel(pb::Point2 { x: p.x, y: p.y })),
+        position: Some(pb::seed::Position::Pixel(pb::Point2 { x: p.x + 0.5, y: p.y + 0.5 })),
     };
     let seeds = vec![
         seed(c, pb::SeedLabel::Positive),
@@ -70,7 +70,8 @@ pub async fn run(channel: Channel, tok: &str, inspection: &str) -> anyhow::Resul
             (region.exterior.unwrap_or_default(), "segment", iou)
         }
         Err(e) if e.code() == tonic::Code::Unimplemented => {
-            let pts = sp.boundary_world.iter().filter_map(px).map(|p| pb::Point2 { x: p.x, y: p.y }).collect();
+            let pts =
+                sp.boundary_world.iter().filter_map(px).map(|p| pb::Point2 { x: p.x + 0.5, y: p.y + 0.5 }).collect();
             (pb::Polygon2 { points: pts }, "projected ground truth (Segment not available)", None)
         }
         Err(e) => return Err(e.into()),
